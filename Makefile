@@ -1,0 +1,24 @@
+# flexarm: every target creates the virtual environment when it is missing and is idempotent.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+
+.PHONY: venv demo test bench clean
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/gen-arm --links 2 --modes 3
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+clean:
+	rm -rf build/*/ $(VENV)
