@@ -1,0 +1,46 @@
+"""flexarm.generator: the SymPy stages of the pipeline (derivation -> optimisation -> C printing).
+
+Only :func:`generate_sources` is needed by the rest of flexarm; it is imported lazily so that
+``import flexarm`` never imports SymPy.
+"""
+from __future__ import annotations
+
+import time
+
+
+def generate_sources(structure, meta: dict, stats: dict | None = None, progress=None,
+                     statements_per_part: int = 1500):
+    """Derive, optimise and print the C sources of a model structure.
+
+    Parameters
+    ----------
+    structure : flexarm.structure.Structure
+    meta : dict
+        Model metadata for the printed header (see :func:`.c_printer.print_model`).
+    stats : dict, optional
+        Filled with ``derive``, ``optimise``, ``print`` seconds and ``op_count``.
+    progress : callable(str), optional
+        Told when each stage starts.
+
+    Returns
+    -------
+    flexarm.compile.CSources
+    """
+    from .c_printer import print_model
+    from .derivation import derive
+    from .optimise import make_routines
+
+    stats = {} if stats is None else stats
+    report = progress or (lambda message: None)
+    clock = time.perf_counter()
+    report("deriving the recursive Gibbs-Appell equations")
+    derivation = derive(structure)
+    stats["derive"], clock = time.perf_counter() - clock, time.perf_counter()
+    report("optimising expressions (common subexpressions)")
+    routines = make_routines(derivation)
+    stats["op_count"] = {name: routine.op_count for name, routine in routines.items()}
+    stats["optimise"], clock = time.perf_counter() - clock, time.perf_counter()
+    report("printing C")
+    sources = print_model(routines, dict(meta, op_count=stats["op_count"]), statements_per_part)
+    stats["print"] = time.perf_counter() - clock
+    return sources

@@ -1,0 +1,190 @@
+"""C printing: routines -> plain C99 sources (header, parts, main file) from the templates.
+
+This is the pipeline's "C printing" stage. In come the :class:`~.optimise.Routine` values of a model
+and its metadata; out comes a :class:`flexarm.compile.CSources` (header text, several translation units
+and the cffi declarations). A routine's straight-line statements are split into parts of at most
+``statements_per_part`` statements, each part its own C function, because gcc's time grows far faster
+than the size of one function; temporaries that cross a part boundary live in a work array ``w``,
+the others are locals. Parts are spread over several files so they compile in parallel.
+The printer only maps symbols to array slots (``x[i]``, ``p[k]``, ``w[k]``); the rest is SymPy's C99
+printer. Output is deterministic: no timestamps, list order everywhere.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from importlib import resources
+from string import Template
+
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+
+from flexarm.compile import CSources
+from flexarm.structure import c_prefix
+
+from .optimise import Routine
+
+INPUT_ARRAYS = ("x", "xd", "tau", "p")
+ARGUMENT_DECLARATIONS = {"x": "const double *restrict x", "xd": "const double *restrict xd",
+                         "tau": "const double *restrict tau", "p": "const double *restrict p"}
+OUTPUT_DECLARATIONS = {"dynamics": "double *restrict I, double *restrict Re",
+                       "mass_matrix": "double *restrict I", "potential": "double *restrict V",
+                       "tips": "double *restrict tips"}
+
+
+class ArrayPrinter(C99CodePrinter):
+    """C99 printer that maps input symbols to array slots and temporaries to C names."""
+
+    def __init__(self, slots: dict):
+        super().__init__()
+        self.slots = slots
+
+    def _print_Symbol(self, expr):
+        if expr in self.slots:
+            return self.slots[expr]
+        name = expr.name
+        match = re.fullmatch(r"(x|xd|tau|p)_(\d+)", name)
+        return f"{match.group(1)}[{match.group(2)}]" if match else f"v_{name}"
+
+    def _print_Pow(self, expr):
+        base, exponent = expr.args
+        if exponent.is_Integer and 2 <= exponent <= 4:
+            factor = self.parenthesize(base, 1000)
+            return "(" + "*".join([factor] * int(exponent)) + ")"
+        if exponent == -1:
+            return f"(1.0/{self.parenthesize(base, 1000)})"
+        return super()._print_Pow(expr)
+
+
+@dataclass(frozen=True)
+class _Part:
+    name: str
+    lines: tuple[str, ...]
+
+
+def _split(routine: Routine, size: int) -> list[list]:
+    items = list(routine.statements) + [(None, (out, k, e)) for out, k, e in routine.outputs]
+    return [items[i:i + size] for i in range(0, len(items), size)] or [[]]
+
+
+def _work_slots(chunks) -> dict:
+    """Temporaries used in a later part than the one defining them get a slot in ``w``."""
+    defined_in = {}
+    for number, chunk in enumerate(chunks):
+        for symbol, _ in chunk:
+            if symbol is not None:
+                defined_in[symbol] = number
+    slots = {}
+    for number, chunk in enumerate(chunks):
+        for symbol, value in chunk:
+            expr = value[2] if symbol is None else value
+            for used in sp.ordered(expr.free_symbols):
+                if defined_in.get(used, number) < number and used not in slots:
+                    slots[used] = f"w[{len(slots)}]"
+    return slots
+
+
+def _part_lines(chunk, slots: dict, printer: ArrayPrinter) -> tuple[str, ...]:
+    lines = []
+    for symbol, value in chunk:
+        if symbol is None:
+            out, k, expr = value
+            lines.append(f"    {out}[{k}] = {printer.doprint(expr)};")
+        elif symbol in slots:
+            lines.append(f"    {slots[symbol]} = {printer.doprint(value)};")
+        else:
+            lines.append(f"    const double {printer.doprint(symbol)} = {printer.doprint(value)};")
+    return tuple(lines)
+
+
+def _signature(prefix: str, routine: Routine, part: str = "") -> str:
+    args = [ARGUMENT_DECLARATIONS[a] for a in INPUT_ARRAYS if a in routine.inputs]
+    if part:
+        args.append("double *restrict w")
+    args.append(OUTPUT_DECLARATIONS[routine.name])
+    return f"void {prefix}gen_{routine.name}{part}({', '.join(args)})"
+
+
+def print_routine(prefix: str, routine: Routine, statements_per_part: int):
+    """C definitions of one routine: its parts, and the function that calls them in order.
+
+    Returns
+    -------
+    parts : list of (declaration, definition) of the part functions
+    main : str, the definition of ``{prefix}gen_{routine.name}``
+    work_size : int, number of doubles in the work array
+    """
+    chunks = _split(routine, statements_per_part)
+    slots = _work_slots(chunks)
+    printer = ArrayPrinter(slots)
+    call_args = [a for a in INPUT_ARRAYS if a in routine.inputs] + ["w"] + \
+        [o.split("*restrict ")[1] for o in OUTPUT_DECLARATIONS[routine.name].split(", ")]
+    parts, calls = [], []
+    for number, chunk in enumerate(chunks):
+        signature = _signature(prefix, routine, f"_part{number}")
+        body = "\n".join(_part_lines(chunk, slots, printer))
+        parts.append((signature + ";", f"{signature}\n{{\n{body}\n}}\n"))
+        calls.append(f"    {prefix}gen_{routine.name}_part{number}({', '.join(call_args)});")
+    work = max(len(slots), 1)
+    main = (f"{_signature(prefix, routine)}\n{{\n    double w[{work}];\n" + "\n".join(calls) + "\n}\n")
+    return parts, main, work
+
+
+def _template(name: str) -> Template:
+    return Template(resources.files("flexarm.templates").joinpath(name).read_text())
+
+
+def layout_comment(meta: dict) -> str:
+    """Human-readable layout of every array, for the header's opening comment."""
+    lines = [f" * x, xd  [{meta['ndof']}]: " + ", ".join(meta["coordinates"]),
+             f" * tau     [{meta['n_links']}]: joint torques tau1..tau{meta['n_links']} [N m]",
+             f" * p       [{len(meta['parameters'])}]: " + ", ".join(meta["parameters"]),
+             f" * I       [{meta['ndof']}*{meta['ndof']}]: inertia matrix, row-major, symmetric",
+             f" * Re      [{meta['ndof']}]: right-hand side of I xdd = Re",
+             " * energy  [2]: kinetic, potential [J]",
+             f" * tips    [{meta['n_links']}*3]: base-frame x, y, z of each link's deformed tip [m]"]
+    wrapped = []
+    for line in lines:
+        while len(line) > 100:
+            cut = line.rfind(", ", 0, 100) + 1
+            wrapped.append(line[:cut])
+            line = " *           " + line[cut:].lstrip()
+        wrapped.append(line)
+    return "\n".join(wrapped)
+
+
+def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, files: int = 4) -> CSources:
+    """All C sources of a model.
+
+    Parameters
+    ----------
+    routines : dict of str to Routine
+    meta : dict
+        ``name``, ``key``, ``generator_version``, ``ndof``, ``n_links``, ``coordinates``, ``parameters``.
+    statements_per_part : int
+        Largest number of statements in one C function.
+    files : int
+        Number of translation units the part functions are spread over.
+    """
+    prefix = c_prefix(meta["name"])
+    header_name = prefix.rstrip("_") + ".h"
+    all_parts, mains = [], []
+    for routine in routines.values():
+        parts, main, _ = print_routine(prefix, routine, statements_per_part)
+        all_parts += parts
+        mains.append(main)
+    fields = dict(prefix=prefix, header_name=header_name, name=meta["name"], key=meta["key"],
+                  version=meta["generator_version"], ndof=meta["ndof"], n_links=meta["n_links"],
+                  n_params=len(meta["parameters"]), layout=layout_comment(meta),
+                  guard=prefix.upper() + "H", part_declarations="\n".join(d for d, _ in all_parts))
+    header = _template("model.h.tmpl").substitute(fields)
+    cdef = _template("model.cdef.tmpl").substitute(fields)
+    sources = [(prefix + "model.c", _template("model.c.tmpl").substitute(fields, routines="\n".join(mains)))]
+    per_file = -(-len(all_parts) // files)
+    for number in range(0, len(all_parts), per_file):
+        body = "\n".join(d for _, d in all_parts[number:number + per_file])
+        sources.append((f"{prefix}parts{number // per_file}.c",
+                        f'/* Generated by flexarm: part functions of {meta["name"]}. */\n'
+                        f'#include <math.h>\n#include "{header_name}"\n\n{body}'))
+    return CSources(name=meta["name"], header_name=header_name, header=header, sources=tuple(sources),
+                    cdef=cdef)

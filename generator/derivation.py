@@ -1,0 +1,401 @@
+"""Symbolic derivation: structure -> recursive Gibbs–Appell quantities as named SymPy assignments.
+
+This is the pipeline's "symbolic derivation" stage. In comes a :class:`flexarm.structure.Structure`;
+out comes a :class:`Derivation`: an ordered list of assignments ``symbol = expression`` (each step's
+4x4 and 4x1 matrices, entry by entry, kept as named intermediates instead of being expanded) and the
+outputs built from them: the lower triangle of the inertia matrix I(x), the right-hand side
+Re(x, x_dot, tau), the potential energy and the tip positions. Nothing is inverted or factored.
+
+Vocabulary (MODEL.md; the paper's equation numbers in brackets). Link i, joint i, modes j, k, f:
+  A_i = RotX(alpha_i) TransZ(d_i) RotZ(theta0_i + q_i), U_i = dA_i/dq_i, U2_i = d2A_i/dq_i2  [16-17]
+  E_i = H_i + sum_j delta_ij M_ij, E_dot_i = sum_j delta_dot_ij M_ij                           [6-8]
+  T_1 = A_1, T_hat_i = T_i E_i, T_{i+1} = T_hat_i A_{i+1}                                    [5]
+  C1..C6 modal integrals (runtime parameters)                                                [27-30, 36-37]
+  N_if = C2_if + sum_k delta_ik C1_ikf                                                        [33]
+  B5_i = C3_i + sum_j delta_ij (N_ij + C2_ij^T)   (half the pseudo-inertia of link i)         [25]
+  B4_i = sum_j delta_dot_ij N_ij                                                              [24]
+Steps (the paper's Section "Algorithm for forming dynamic model"):
+  1. transforms T_i, T_hat_i, the link-to-link transforms E_i A_{i+1}, and the partial derivatives
+     dT_b/dx_s of every frame b that coordinate s moves (the products T_hat_{j-1} U_j ^jT_b and
+     T_h M_hk ^hT_b of eqs. 57-58, built forward: dT_{b+1}/dx_s = dT_b/dx_s E_b A_{b+1});
+  2. velocities T_dot_i, T_hat_dot_i                                                        [12, 14]
+  3. velocity parts of the accelerations T_ddot_v,i, T_hat_ddot_v,i                        [51-56]
+  4. backward sums P_j = rbar_j + E_j A_{j+1} P_{j+1}, Q_j = B5_j T_ddot_v,j^T + 2 B4_j T_dot_j^T
+     + E_j A_{j+1} Q_{j+1}                                                                  [64-65]
+  5. Re: joint rows tau_j + g^T (dT_j/dq_j) P_j - 2 Tr((dT_j/dq_j) Q_j); deflection rows eq. 67  [63, 67]
+  6. composite pseudo-inertias F_j = B5_j + (E_j A_{j+1}) F_{j+1} (E_j A_{j+1})^T          [59-61]
+  7. I_ss' = 2 Tr(dT_b/dx_s F_b dT_b/dx_s'^T) with b the first frame both move, plus the link's own
+     deformation terms 2 Tr(dT_h/dx_s N_hk T_h^T) and 2 Tr(T_h C1_hkf T_h^T) + 2 C4_hkf.
+Step 7 is the paper's expressions (I) and (II) with the sums of eqs. 59-61 carried by F_b.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from flexarm.structure import FAMILY_COMPONENTS, Structure, parameter_names
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """The symbols the generated routines read: state, velocity, torque, parameters."""
+
+    x: tuple[sp.Symbol, ...]
+    xd: tuple[sp.Symbol, ...]
+    tau: tuple[sp.Symbol, ...]
+    p: tuple[sp.Symbol, ...]
+
+
+@dataclass(frozen=True)
+class Derivation:
+    """Ordered assignments and the outputs built from them.
+
+    ``assignments`` define every intermediate symbol from inputs and earlier intermediates.
+    ``outputs`` maps an output name to its list of expressions: ``"I"`` the lower triangle of the
+    inertia matrix row by row (I[0,0], I[1,0], I[1,1], ...), ``"Re"``, ``"V"`` (one entry) and
+    ``"tips"`` (x, y, z of each link's deformed tip).
+    """
+
+    structure: Structure
+    inputs: Inputs
+    assignments: tuple[tuple[sp.Symbol, sp.Expr], ...]
+    outputs: dict
+
+
+class _Recorder:
+    """Collects named intermediate quantities so that no expression is ever expanded."""
+
+    def __init__(self):
+        self.assignments: list[tuple[sp.Symbol, sp.Expr]] = []
+
+    def scalar(self, name: str, expr) -> sp.Expr:
+        expr = sp.sympify(expr)
+        if expr.is_Number or expr.is_Symbol or (-expr).is_Symbol:
+            return expr
+        symbol = sp.Symbol(name, real=True)
+        self.assignments.append((symbol, expr))
+        return symbol
+
+    def matrix(self, name: str, matrix: sp.Matrix, symmetric: bool = False) -> sp.Matrix:
+        rows, cols = matrix.shape
+        out = sp.zeros(rows, cols)
+        for r in range(rows):
+            for c in range(cols):
+                if symmetric and c < r:
+                    out[r, c] = out[c, r]
+                else:
+                    suffix = f"{r}{c}" if cols > 1 else f"{r}"
+                    out[r, c] = self.scalar(f"{name}_{suffix}", matrix[r, c])
+        return out
+
+
+def _trace_product_t(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
+    """Tr(a b^T) = sum of the element-wise product."""
+    return sp.Add(*[a[r, c] * b[r, c] for r in range(a.rows) for c in range(a.cols)])
+
+
+class _Link:
+    """Per-link symbolic building blocks (joint transform, deformation, modal integrals)."""
+
+    def __init__(self, i: int, link, inputs: Inputs, params: dict, offset: int):
+        self.i, self.link, self.offset = i, link, offset
+        self.q, self.qd = inputs.x[offset], inputs.xd[offset]
+        self.delta = inputs.x[offset + 1: offset + 1 + len(link.modes)]
+        self.delta_dot = inputs.xd[offset + 1: offset + 1 + len(link.modes)]
+        self.p = params
+
+    def param(self, name: str):
+        return self.p[name]
+
+    def joint_matrices(self, rec: _Recorder):
+        """A_i, U_i, U2_i (eqs. 16-17)."""
+        i, link = self.i, self.link
+        angle = self.q + (self.param(f"theta0{i}") if link.has_angle_offset else 0)
+        c = rec.scalar(f"c{i}", sp.cos(angle))
+        s = rec.scalar(f"s{i}", sp.sin(angle))
+        ca, sa = link.twist if link.twist else (self.param(f"cosalpha{i}"), self.param(f"sinalpha{i}"))
+        d = self.param(f"d{i}") if link.has_offset else 0
+        twist = sp.Matrix([[1, 0, 0, 0], [0, ca, -sa, -sa * d], [0, sa, ca, ca * d], [0, 0, 0, 1]])
+        rot = sp.Matrix([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+        drot = sp.Matrix([[-s, -c, 0, 0], [c, -s, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]])
+        d2rot = sp.Matrix([[-c, s, 0, 0], [-s, -c, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]])
+        twist = rec.matrix(f"X{i}", twist)
+        return (rec.matrix(f"A{i}", twist * rot), rec.matrix(f"U{i}", twist * drot),
+                rec.matrix(f"UU{i}", twist * d2rot))
+
+    def mode_matrix(self, f: int) -> sp.Matrix:
+        """M_if (eq. 8): tip displacement (1 by normalisation) and signed tip rotation of mode f."""
+        mode = self.link.modes[f]
+        displacement, rotation, _ = FAMILY_COMPONENTS[mode.family]
+        m = sp.zeros(4, 4)
+        if displacement >= 0:
+            m[displacement, 3] = 1
+        if rotation >= 0:
+            value = 1 if mode.family == "torsion" else self.param(f"tiprot_{self.i}_{mode.index}")
+            a, b = [(1, 2), (2, 0), (0, 1)][rotation]   # skew-symmetric slots of tx, ty, tz
+            m[b, a] += value
+            m[a, b] -= value
+        return m
+
+    def link_matrices(self, rec: _Recorder):
+        """E_i (eq. 6) and E_dot_i."""
+        h = sp.eye(4)
+        h[0, 3] = self.param(f"l{self.i}")
+        modes = [self.mode_matrix(f) for f in range(len(self.link.modes))]
+        e = h + sum((dj * m for dj, m in zip(self.delta, modes)), sp.zeros(4, 4))
+        e_dot = sum((dj * m for dj, m in zip(self.delta_dot, modes)), sp.zeros(4, 4))
+        return rec.matrix(f"E{self.i}", e), rec.matrix(f"Ed{self.i}", e_dot), modes
+
+    def c1(self, k: int, f: int) -> sp.Matrix:
+        """C1_ikf (eq. 27) as a 4x4: one entry at (component k, component f)."""
+        a, b = self.link.modes[k], self.link.modes[f]
+        m = sp.zeros(4, 4)
+        if a.component >= 0 and b.component >= 0:
+            lo, hi = sorted((a.index, b.index))
+            m[a.component, b.component] = self.param(f"C1_{self.i}_{lo}_{hi}")
+        return m
+
+    def c2(self, f: int) -> sp.Matrix:
+        """C2_if (eq. 28) as a 4x4: entries at rows 0 and 3, column component f."""
+        mode, m = self.link.modes[f], sp.zeros(4, 4)
+        if mode.component >= 0:
+            m[0, mode.component] = self.param(f"C2_{self.i}_{mode.index}_0")
+            m[3, mode.component] = self.param(f"C2_{self.i}_{mode.index}_3")
+        return m
+
+    def c3(self) -> sp.Matrix:
+        """C3_i (eq. 29)."""
+        i, m = self.i, sp.zeros(4, 4)
+        m[0, 0] = self.param(f"C3_{i}_00")
+        m[0, 3] = m[3, 0] = self.param(f"C3_{i}_03")
+        m[3, 3] = self.param(f"C3_{i}_33")
+        return m
+
+    def c4(self, k: int, f: int):
+        """C4_ikf (eq. 30): rotary inertia of the deformation rotation."""
+        a, b = self.link.modes[k], self.link.modes[f]
+        if a.rotation_component < 0 or a.rotation_component != b.rotation_component:
+            return 0
+        lo, hi = sorted((a.index, b.index))
+        return self.param(f"C4_{self.i}_{lo}_{hi}")
+
+    def pair(self, kind: str, k: int, f: int):
+        """K_ikf or D_ikf (eqs. 38, 41): zero between families."""
+        a, b = self.link.modes[k], self.link.modes[f]
+        if a.family != b.family:
+            return 0
+        lo, hi = sorted((a.index, b.index))
+        return self.param(f"{kind}_{self.i}_{lo}_{hi}")
+
+    def rbar(self) -> sp.Matrix:
+        """rbar_i = C5_i + sum_k delta_ik C6_ik (eqs. 35-37)."""
+        v = sp.Matrix([self.param(f"C5_{self.i}_0"), 0, 0, self.param(f"C5_{self.i}_3")])
+        for dk, mode in zip(self.delta, self.link.modes):
+            if mode.component >= 0:
+                v[mode.component] += dk * self.param(f"C6_{self.i}_{mode.index}")
+        return v
+
+    def inertia_sums(self, rec: _Recorder):
+        """N_if (eq. 33), B5_i (eq. 25), B4_i (eq. 24) and N_dot_if = sum_k delta_dot_ik C1_ikf."""
+        m = len(self.link.modes)
+        n_mats, n_dot = [], []
+        for f in range(m):
+            n = self.c2(f) + sum((self.delta[k] * self.c1(k, f) for k in range(m)), sp.zeros(4, 4))
+            n_mats.append(rec.matrix(f"N{self.i}_{f + 1}", n))
+            nd = sum((self.delta_dot[k] * self.c1(k, f) for k in range(m)), sp.zeros(4, 4))
+            n_dot.append(rec.matrix(f"Nd{self.i}_{f + 1}", nd))
+        b5 = self.c3() + sum((dj * (nj + self.c2(j).T) for j, (dj, nj) in enumerate(zip(self.delta, n_mats))),
+                             sp.zeros(4, 4))
+        b4 = sum((dj * nj for dj, nj in zip(self.delta_dot, n_mats)), sp.zeros(4, 4))
+        return n_mats, n_dot, rec.matrix(f"B5{self.i}", b5, symmetric=True), rec.matrix(f"B4{self.i}", b4)
+
+
+@dataclass
+class _Coordinate:
+    """A generalised coordinate: joint (mode is None) or mode f of link h; 'start' = first frame it moves."""
+
+    index: int
+    link: int
+    mode: int | None
+
+    @property
+    def start(self) -> int:
+        return self.link if self.mode is None else self.link + 1
+
+
+def make_inputs(structure: Structure) -> Inputs:
+    n = structure.ndof
+    real = dict(real=True)
+    return Inputs(x=sp.symbols(f"x_0:{n}", **real), xd=sp.symbols(f"xd_0:{n}", **real),
+                  tau=sp.symbols(f"tau_0:{structure.n_links}", **real),
+                  p=sp.symbols(f"p_0:{len(parameter_names(structure))}", **real))
+
+
+class _Derivator:
+    """Carries out Steps 1-7 once for a structure, recording every intermediate matrix."""
+
+    def __init__(self, structure: Structure):
+        self.structure, self.n = structure, structure.n_links
+        self.inputs = make_inputs(structure)
+        self.params = dict(zip(parameter_names(structure), self.inputs.p))
+        self.rec = _Recorder()
+        offsets = structure.joint_indices()
+        self.links = [_Link(i + 1, link, self.inputs, self.params, offsets[i])
+                      for i, link in enumerate(structure.links)]
+        self.coords = []
+        for h, link in enumerate(structure.links, start=1):
+            self.coords.append(_Coordinate(offsets[h - 1], h, None))
+            self.coords += [_Coordinate(offsets[h - 1] + 1 + f, h, f) for f in range(len(link.modes))]
+        self.gravity = sp.Matrix([self.params["gx"], self.params["gy"], self.params["gz"], 0])
+
+    # -- Step 1 ---------------------------------------------------------------------------------------
+    def transforms(self):
+        rec, n = self.rec, self.n
+        self.A, self.U, self.U2, self.E, self.Ed, self.M = [None] * (n + 2), {}, {}, {}, {}, {}
+        for lk in self.links:
+            self.A[lk.i], self.U[lk.i], self.U2[lk.i] = lk.joint_matrices(rec)
+            self.E[lk.i], self.Ed[lk.i], self.M[lk.i] = lk.link_matrices(rec)
+        self.T, self.T_hat, self.EA = {}, {}, {}
+        for i in range(1, n + 1):
+            t = self.A[i] if i == 1 else self.T_hat[i - 1] * self.A[i]
+            self.T[i] = rec.matrix(f"T{i}", t)
+            self.T_hat[i] = rec.matrix(f"Th{i}", self.T[i] * self.E[i])
+            if i < n:
+                self.EA[i] = rec.matrix(f"EA{i}", self.E[i] * self.A[i + 1])
+
+    def jacobians(self):
+        """dT[b][s] = dT_b/dx_s for every frame b >= start(s) (eqs. 57-58)."""
+        rec, self.dT = self.rec, {b: {} for b in range(1, self.n + 1)}
+        for s in self.coords:
+            b = s.start
+            if b > self.n:
+                continue
+            if s.mode is None:
+                first = self.U[1] if b == 1 else self.T_hat[b - 1] * self.U[b]
+            else:
+                first = self.T[s.link] * self.M[s.link][s.mode] * self.A[b]
+            self.dT[b][s.index] = rec.matrix(f"J{b}_{s.index}", first)
+            for b in range(s.start + 1, self.n + 1):
+                self.dT[b][s.index] = rec.matrix(f"J{b}_{s.index}", self.dT[b - 1][s.index] * self.EA[b - 1])
+
+    # -- Steps 2-3 ------------------------------------------------------------------------------------
+    def velocities(self):
+        rec, n, L = self.rec, self.n, self.links
+        self.Td, self.Thd, self.Tddv, self.Thddv = {}, {}, {}, {}
+        for i in range(1, n + 1):
+            qd = L[i - 1].qd
+            if i == 1:
+                td, tdd = self.U[1] * qd, self.U2[1] * qd ** 2
+            else:
+                td = self.Thd[i - 1] * self.A[i] + self.T_hat[i - 1] * self.U[i] * qd
+                tdd = (self.Thddv[i - 1] * self.A[i] + 2 * qd * self.Thd[i - 1] * self.U[i]
+                       + qd ** 2 * self.T_hat[i - 1] * self.U2[i])
+            self.Td[i] = rec.matrix(f"Td{i}", td)
+            self.Tddv[i] = rec.matrix(f"Tddv{i}", tdd)
+            self.Thd[i] = rec.matrix(f"Thd{i}", self.Td[i] * self.E[i] + self.T[i] * self.Ed[i])
+            self.Thddv[i] = rec.matrix(f"Thddv{i}", self.Tddv[i] * self.E[i] + 2 * self.Td[i] * self.Ed[i])
+
+    # -- Steps 4-6: backward pass ---------------------------------------------------------------------
+    def backward(self):
+        rec, n = self.rec, self.n
+        self.N, self.Nd, self.B5, self.B4 = {}, {}, {}, {}
+        for lk in self.links:
+            self.N[lk.i], self.Nd[lk.i], self.B5[lk.i], self.B4[lk.i] = lk.inertia_sums(rec)
+        self.P, self.Q, self.F = {}, {}, {}
+        for j in range(n, 0, -1):
+            x = self.B5[j] * self.Tddv[j].T + 2 * self.B4[j] * self.Td[j].T
+            p, f = self.links[j - 1].rbar(), self.B5[j]
+            if j < n:
+                x += self.EA[j] * self.Q[j + 1]
+                p += self.EA[j] * self.P[j + 1]
+                f = f + self.EA[j] * self.F[j + 1] * self.EA[j].T
+            self.Q[j] = rec.matrix(f"Q{j}", x)
+            self.P[j] = rec.matrix(f"P{j}", p)
+            self.F[j] = rec.matrix(f"F{j}", f, symmetric=True)
+
+    # -- Step 5 ---------------------------------------------------------------------------------------
+    def moved_frame_terms(self, s: _Coordinate) -> sp.Expr:
+        """g^T (dT_b/dx_s) P_b - 2 Tr((dT_b/dx_s) Q_b), b = start(s): forces on the frames s moves."""
+        b = s.start
+        if b > self.n:
+            return sp.Integer(0)
+        jac = self.dT[b][s.index]
+        return (self.gravity.T * jac * self.P[b])[0, 0] - 2 * _trace_product_t(jac, self.Q[b].T)
+
+    def own_link_terms(self, s: _Coordinate) -> sp.Expr:
+        """Eq. 67's terms of link h's own deformation: inertia, gravity, stiffness and damping."""
+        h, f, lk = s.link, s.mode, self.links[s.link - 1]
+        inertial = self.Tddv[h] * self.N[h][f] + 2 * self.Td[h] * self.Nd[h][f]
+        c6 = sp.zeros(4, 1)
+        if lk.link.modes[f].component >= 0:
+            c6[lk.link.modes[f].component] = self.params[f"C6_{h}_{lk.link.modes[f].index}"]
+        elastic = sum(lk.delta[k] * lk.pair("K", k, f) + lk.delta_dot[k] * lk.pair("D", k, f)
+                      for k in range(len(lk.delta)))
+        return (-2 * _trace_product_t(inertial, self.T[h]) + (self.gravity.T * self.T[h] * c6)[0, 0]
+                - elastic)
+
+    def right_hand_side(self):
+        re = []
+        for s in self.coords:
+            value = self.moved_frame_terms(s)
+            if s.mode is None:
+                value += self.inputs.tau[s.link - 1]
+            else:
+                value += self.own_link_terms(s)
+            re.append(value)
+        return re
+
+    # -- Step 7 ---------------------------------------------------------------------------------------
+    def inertia_entry(self, s: _Coordinate, t: _Coordinate, moved: dict) -> sp.Expr:
+        b = max(s.start, t.start)
+        value = sp.Integer(0)
+        if b <= self.n:
+            value += 2 * _trace_product_t(moved[(b, s.index)], self.dT[b][t.index])
+        for a, c in ((s, t), (t, s)):   # a moves the link that c deforms
+            if c.mode is not None and a.start <= c.link:
+                value += 2 * _trace_product_t(self.dT[c.link][a.index], self.TN[c.link][c.mode])
+        if s.mode is not None and t.mode is not None and s.link == t.link:
+            lk, h = self.links[s.link - 1], s.link
+            value += 2 * _trace_product_t(self.T[h] * lk.c1(t.mode, s.mode), self.T[h]) + 2 * lk.c4(t.mode, s.mode)
+        return value
+
+    def inertia(self):
+        rec = self.rec
+        self.TN = {h: [rec.matrix(f"TN{h}_{f + 1}", self.T[h] * nf.T) for f, nf in enumerate(self.N[h])]
+                   for h in self.N}
+        moved = {}
+        for b in range(1, self.n + 1):
+            for s_index, jac in self.dT[b].items():
+                moved[(b, s_index)] = rec.matrix(f"JF{b}_{s_index}", jac * self.F[b])
+        entries = []
+        for r, s in enumerate(self.coords):
+            for t in self.coords[: r + 1]:
+                entries.append(self.inertia_entry(s, t, moved))
+        return entries
+
+    # -- energies and kinematics ----------------------------------------------------------------------
+    def potential(self):
+        """V = -g^T T_1 P_1 + 1/2 sum delta K delta (eqs. 34, 38)."""
+        strain = 0
+        for lk in self.links:
+            m = len(lk.delta)
+            strain += sum(lk.delta[k] * lk.delta[f] * lk.pair("K", k, f) for k in range(m) for f in range(m))
+        return -(self.gravity.T * self.T[1] * self.P[1])[0, 0] + strain / 2
+
+    def tips(self):
+        return [self.T_hat[i][r, 3] for i in range(1, self.n + 1) for r in range(3)]
+
+    def run(self) -> Derivation:
+        self.transforms()
+        self.jacobians()
+        self.velocities()
+        self.backward()
+        outputs = {"Re": self.right_hand_side(), "I": self.inertia(), "V": [self.potential()],
+                   "tips": self.tips()}
+        return Derivation(self.structure, self.inputs, tuple(self.rec.assignments), outputs)
+
+
+def derive(structure: Structure) -> Derivation:
+    """Carry out the recursive Gibbs–Appell algorithm symbolically for ``structure``."""
+    return _Derivator(structure).run()

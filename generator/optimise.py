@@ -1,0 +1,98 @@
+"""Expression optimisation: derivation -> routines of straight-line statements after one CSE pass.
+
+This is the pipeline's "expression optimisation" stage. In comes a :class:`~.derivation.Derivation`
+(named intermediates and outputs); out come :class:`Routine` values, one per generated C function
+(the dynamics I and Re together, the inertia matrix alone, the potential energy, the tip positions).
+For each routine only the intermediates its outputs need are kept, one common-subexpression pass runs
+over all of them and all its outputs together, and the statements are put in dependency order.
+Iteration follows list order everywhere (never a set), so the same derivation gives the same routine.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from .derivation import Derivation
+
+ROUTINES = {
+    # routine name: (input arrays it reads, outputs it writes)
+    "dynamics": (("x", "xd", "tau", "p"), ("I", "Re")),
+    "mass_matrix": (("x", "p"), ("I",)),
+    "potential": (("x", "p"), ("V",)),
+    "tips": (("x", "p"), ("tips",)),
+}
+
+
+@dataclass(frozen=True)
+class Routine:
+    """Straight-line code: ``statements`` define temporaries, ``outputs`` write output arrays.
+
+    ``outputs`` holds ``(array name, index, expression)``; expressions use inputs and temporaries.
+    """
+
+    name: str
+    inputs: tuple[str, ...]
+    statements: tuple[tuple[sp.Symbol, sp.Expr], ...]
+    outputs: tuple[tuple[str, int, sp.Expr], ...]
+
+    @property
+    def op_count(self) -> int:
+        """Arithmetic operations (SymPy's count_ops) over all statements and outputs."""
+        exprs = [e for _, e in self.statements] + [e for _, _, e in self.outputs]
+        return int(sum(sp.count_ops(e) for e in exprs))
+
+
+def _needed_assignments(derivation: Derivation, exprs) -> list[tuple[sp.Symbol, sp.Expr]]:
+    """The assignments the expressions depend on, transitively, in their original order."""
+    definitions = dict(derivation.assignments)
+    needed, stack = set(), [s for e in exprs for s in sp.sympify(e).free_symbols if s in definitions]
+    while stack:
+        symbol = stack.pop()
+        if symbol not in needed:
+            needed.add(symbol)
+            stack.extend(s for s in definitions[symbol].free_symbols if s in definitions and s not in needed)
+    return [(s, e) for s, e in derivation.assignments if s in needed]
+
+
+def _dependency_order(definitions: list[tuple[sp.Symbol, sp.Expr]]) -> list[tuple[sp.Symbol, sp.Expr]]:
+    """Order definitions so that each follows everything it uses, keeping the given order otherwise."""
+    by_symbol = dict(definitions)
+    emitted, ordered = set(), []
+
+    def visit(symbol):
+        stack = [(symbol, False)]
+        while stack:
+            current, expanded = stack.pop()
+            if current in emitted:
+                continue
+            if expanded:
+                emitted.add(current)
+                ordered.append((current, by_symbol[current]))
+                continue
+            stack.append((current, True))
+            deps = sorted((s for s in by_symbol[current].free_symbols if s in by_symbol and s not in emitted),
+                          key=sp.default_sort_key, reverse=True)
+            stack.extend((d, False) for d in deps)
+
+    for symbol, _ in definitions:
+        visit(symbol)
+    return ordered
+
+
+def make_routine(derivation: Derivation, name: str) -> Routine:
+    """One routine of :data:`ROUTINES`, after pruning and one CSE pass over all its outputs."""
+    inputs, output_names = ROUTINES[name]
+    outputs = [(out, k, e) for out in output_names for k, e in enumerate(derivation.outputs[out])]
+    assignments = _needed_assignments(derivation, [e for _, _, e in outputs])
+    exprs = [e for _, e in assignments] + [e for _, _, e in outputs]
+    replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(f"cse_{name}_", real=True))
+    statements = list(replacements) + [(s, e) for (s, _), e in zip(assignments, reduced)]
+    reduced_outputs = reduced[len(assignments):]
+    return Routine(name, inputs, tuple(_dependency_order(statements)),
+                   tuple((out, k, e) for (out, k, _), e in zip(outputs, reduced_outputs)))
+
+
+def make_routines(derivation: Derivation) -> dict[str, Routine]:
+    """All routines of :data:`ROUTINES` for one derivation."""
+    return {name: make_routine(derivation, name) for name in ROUTINES}

@@ -1,0 +1,178 @@
+"""The compiled model: numpy in, numpy out, on top of the loaded C functions.
+
+This is the user-facing end of the "load" stage. In: the structure, the robot whose physical
+parameters are loaded, and the cffi ``(ffi, lib)`` of the built extension. Out: a :class:`Model` with
+``mass_matrix``, ``rhs``, ``accel``, ``inverse_dynamics``, ``energy``, ``tip_positions`` and batch
+evaluation, with shape checks and clear errors. The model (structure, parameters) is kept apart from the
+work buffers; :meth:`Model.with_parameters` gives a model with new physical parameters that shares the
+compiled code. SymPy is not imported here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .parameters import parameter_values
+from .robot import Robot
+from .structure import Structure, parameter_names
+
+
+class ModelEvaluationError(ValueError):
+    """The compiled model could not evaluate a state (e.g. I(x) not positive definite)."""
+
+
+@dataclass(frozen=True)
+class BuildInfo:
+    """Where a model lives and what building it cost."""
+
+    directory: Path
+    key: str
+    compiled: bool
+    timings: dict = field(default_factory=dict)
+    op_count: int | None = None
+
+
+def _as_vector(value, length: int, name: str) -> np.ndarray:
+    array = np.ascontiguousarray(value, dtype=float)
+    if array.shape != (length,):
+        raise ValueError(f"{name} must have shape ({length},), got {array.shape}")
+    return array
+
+
+def _as_rows(value, width: int, name: str) -> np.ndarray:
+    array = np.ascontiguousarray(value, dtype=float)
+    if array.ndim != 2 or array.shape[1] != width:
+        raise ValueError(f"{name} must have shape (N, {width}), got {array.shape}")
+    return array
+
+
+class Model:
+    """A compiled flexible-arm model with its physical parameters.
+
+    Attributes
+    ----------
+    robot : Robot
+        The description whose parameters are loaded.
+    structure : Structure
+    coordinates : tuple of str
+        Names of x in MODEL.md's order (q1, d1_1, ..., q2, ...).
+    ndof, n_links : int
+    info : BuildInfo
+    """
+
+    def __init__(self, robot: Robot, structure: Structure, ffi, lib, prefix: str, info: BuildInfo,
+                 parameters: np.ndarray | None = None):
+        self.robot, self.structure, self.info = robot, structure, info
+        self._ffi, self._lib, self._prefix = ffi, lib, prefix
+        self.ndof, self.n_links = structure.ndof, structure.n_links
+        self.coordinates = structure.coordinates()
+        self.joint_indices = structure.joint_indices()
+        self.coordinate_links = tuple(int(name[1:].split("_")[0]) for name in self.coordinates)
+        self.coordinate_families = tuple(
+            "joint" if name.startswith("q") else mode.family
+            for name, mode in zip(self.coordinates, self._mode_per_coordinate()))
+        self.parameter_names = parameter_names(structure)
+        p = parameter_values(robot, structure) if parameters is None else parameters
+        self._p = np.ascontiguousarray(p, dtype=float)
+        self._p_ptr = ffi.from_buffer("double[]", self._p)
+        self._packed = np.zeros(self.ndof * (self.ndof + 1) // 2)
+
+    def _mode_per_coordinate(self):
+        for link in self.structure.links:
+            yield None
+            yield from link.modes
+
+    def _c(self, name: str):
+        return getattr(self._lib, self._prefix + name)
+
+    def _ptr(self, array: np.ndarray):
+        return self._ffi.from_buffer("double[]", array)
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """Copy of the runtime parameter array (layout: ``parameter_names``)."""
+        return self._p.copy()
+
+    def with_parameters(self, robot: Robot) -> "Model":
+        """The same compiled code with the physical parameters of ``robot`` (same structure)."""
+        return Model(robot, self.structure, self._ffi, self._lib, self._prefix, self.info)
+
+    def mass_matrix(self, x) -> np.ndarray:
+        """Inertia matrix I(x), shape (ndof, ndof)."""
+        x = _as_vector(x, self.ndof, "x")
+        out = np.empty((self.ndof, self.ndof))
+        self._c("mass_matrix")(self._ptr(x), self._p_ptr, self._ptr(out))
+        return out
+
+    def rhs(self, x, xd, tau) -> np.ndarray:
+        """Right-hand side Re(x, xd, tau), shape (ndof,)."""
+        x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
+        tau = _as_vector(tau, self.n_links, "tau")
+        out = np.empty(self.ndof)
+        self._c("rhs")(self._ptr(x), self._ptr(xd), self._ptr(tau), self._p_ptr, self._ptr(out))
+        return out
+
+    def accel(self, x, xd, tau) -> np.ndarray:
+        """Accelerations solving I(x) xdd = Re(x, xd, tau), shape (ndof,)."""
+        x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
+        tau = _as_vector(tau, self.n_links, "tau")
+        out = np.empty(self.ndof)
+        self.accel_into(x, xd, tau, out)
+        return out
+
+    def accel_into(self, x: np.ndarray, xd: np.ndarray, tau: np.ndarray, out: np.ndarray) -> None:
+        """Fast path of :meth:`accel`: contiguous float64 arrays of the right sizes, no checks."""
+        status = self._c("accel")(self._ptr(x), self._ptr(xd), self._ptr(tau), self._p_ptr, self._ptr(out))
+        if status:
+            raise ModelEvaluationError(self._not_positive_definite(status, x))
+
+    def _not_positive_definite(self, pivot: int, x) -> str:
+        state = ", ".join(f"{n}={v:.6g}" for n, v in zip(self.coordinates, x))
+        return (f"inertia matrix not positive definite (pivot {pivot}, row {self.coordinates[pivot - 1]}) "
+                f"or not finite at {state}")
+
+    def accel_batch(self, x, xd, tau) -> np.ndarray:
+        """Accelerations of N states in one C call; x, xd shape (N, ndof), tau shape (N, n_links)."""
+        x, xd = _as_rows(x, self.ndof, "x"), _as_rows(xd, self.ndof, "xd")
+        tau = _as_rows(tau, self.n_links, "tau")
+        if not len(x) == len(xd) == len(tau):
+            raise ValueError(f"x, xd and tau must have the same number of rows, got {len(x)}, {len(xd)}, "
+                             f"{len(tau)}")
+        out = np.empty_like(x)
+        status = self._c("accel_batch")(len(x), self._ptr(x), self._ptr(xd), self._ptr(tau), self._p_ptr,
+                                        self._ptr(out))
+        if status:
+            row = status - 1
+            try:
+                self.accel(x[row], xd[row], tau[row])
+            except ModelEvaluationError as error:
+                raise ModelEvaluationError(f"state {row} of the batch: {error}") from None
+        return out
+
+    def inverse_dynamics(self, x, xd, xdd) -> np.ndarray:
+        """Generalised forces I(x) xdd - Re(x, xd, 0): joint torques and modal residuals, shape (ndof,)."""
+        x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
+        xdd = _as_vector(xdd, self.ndof, "xdd")
+        out = np.empty(self.ndof)
+        self._c("inverse_dynamics")(self._ptr(x), self._ptr(xd), self._ptr(xdd), self._p_ptr, self._ptr(out))
+        return out
+
+    def energy(self, x, xd) -> tuple[float, float]:
+        """(kinetic, potential) energy [J]: T = 1/2 xd^T I xd, V = gravity + strain."""
+        x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
+        out = np.empty(2)
+        self._c("energy")(self._ptr(x), self._ptr(xd), self._p_ptr, self._ptr(out))
+        return float(out[0]), float(out[1])
+
+    def tip_positions(self, x) -> np.ndarray:
+        """Base-frame position of each link's deformed tip, shape (n_links, 3)."""
+        x = _as_vector(x, self.ndof, "x")
+        out = np.empty((self.n_links, 3))
+        self._c("tip_positions")(self._ptr(x), self._p_ptr, self._ptr(out))
+        return out
+
+    def __repr__(self) -> str:
+        return (f"<flexarm.Model {self.robot.name!r}: {self.n_links} links, ndof {self.ndof} "
+                f"({', '.join(self.coordinates)}), built in {self.info.directory}>")
