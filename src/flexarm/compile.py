@@ -1,0 +1,564 @@
+"""Compile + cache: the stage after C printing and before loading.
+
+In: a model name, the key material that describes it (structure, generator version, hashes of the
+generator's source and templates) and a callable returning its C texts (:class:`CSources`). Out: a
+:class:`BuiltModel` naming a directory ``build_root / "<name>-<key[:16]>"`` that holds the header, the
+translation units, the cffi module C, the compiled extension and ``manifest.json``. The key
+(:func:`cache_key`) hashes the key material together with the toolchain (compiler path and version,
+flags, cffi, Python ABI, platform), so a changed model or toolchain never reuses an old binary and an
+unchanged one is reused without generating or compiling anything. A build runs under an exclusive lock
+in a temporary directory (translation units compiled in parallel) and is renamed into place complete,
+with the manifest, holding the sha256 of every file, written last. This module does not import SymPy.
+"""
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import functools
+import hashlib
+import importlib.machinery
+import json
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Mapping
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cffi
+
+from .loader import load_extension
+
+FORMAT = 1
+"""Version of the build recipe and manifest layout; part of every key. Bump it when either changes."""
+
+MANIFEST = "manifest.json"
+
+_FILE_NAME = r"[A-Za-z0-9_][A-Za-z0-9_.+-]*"
+
+
+class CompilerError(RuntimeError):
+    """The C compiler is missing or failed.
+
+    Parameters
+    ----------
+    message : str
+        What went wrong, in one line.
+    command : list of str
+        The command that failed, or the compiler that was looked for.
+    output : str
+        The compiler's combined stdout and stderr ("" when it never ran).
+    """
+
+    def __init__(self, message: str, command: list[str], output: str = "") -> None:
+        super().__init__(message)
+        self.message = message
+        self.command = list(command)
+        self.output = output
+
+    def __str__(self) -> str:
+        shown = self.output.rstrip() or "(no output)"
+        return f"{self.message}\ncommand: {shlex.join(self.command)}\noutput:\n{shown}"
+
+    def __reduce__(self):
+        return type(self), (self.message, self.command, self.output)
+
+
+def _check_file_name(owner: str, value: object, suffix: str) -> None:
+    if not (isinstance(value, str) and value.endswith(suffix) and re.fullmatch(_FILE_NAME, value)):
+        raise ValueError(f"{owner}: {value!r} must be a plain file name ending in {suffix!r} "
+                         f"(letters, digits, '_', '.', '+', '-'; no directories)")
+
+
+@dataclass(frozen=True)
+class CSources:
+    """The C texts of one model, as the C printer emits them.
+
+    Attributes
+    ----------
+    name : str
+        Model name, e.g. ``"paper-2link"`` (sanitised for file and module names).
+    header_name : str
+        File name of the header, e.g. ``"flexarm_model.h"``; the cffi module includes it.
+    header : str
+        Text of the header.
+    sources : tuple of (str, str)
+        ``(file name, text)`` of each translation unit (``.c``); they are compiled in parallel.
+    cdef : str
+        Declarations for cffi's ``ffi.cdef``: the functions the extension exposes.
+    data_files : tuple of (str, str)
+        ``(file name, text)`` of JSON files stored beside the sources (e.g. the robot description
+        a model was built for), covered by the manifest's checksums like every other file.
+    """
+
+    name: str
+    header_name: str
+    header: str
+    sources: tuple[tuple[str, str], ...]
+    cdef: str
+    data_files: tuple[tuple[str, str], ...] = ()
+
+    def __post_init__(self) -> None:
+        _check_file_name("CSources.header_name", self.header_name, ".h")
+        if not isinstance(self.sources, tuple) or not self.sources:
+            raise ValueError("CSources.sources must be a non-empty tuple of (file name, text) pairs")
+        names = [pair[0] for pair in self.sources]
+        for file_name in names:
+            _check_file_name("CSources.sources", file_name, ".c")
+        if len(set(names)) != len(names):
+            raise ValueError(f"CSources.sources: duplicate file names in {names}")
+        for file_name, _ in self.data_files:
+            _check_file_name("CSources.data_files", file_name, ".json")
+        for attribute in ("header", "cdef"):
+            if not isinstance(getattr(self, attribute), str):
+                raise TypeError(f"CSources.{attribute} must be a str")
+        if not all(isinstance(text, str) for _, text in self.sources):
+            raise TypeError("CSources.sources: every text must be a str")
+
+
+def _default_cc() -> str:
+    return os.environ.get("CC") or "cc"
+
+
+@dataclass(frozen=True)
+class CompilerOptions:
+    """How to compile: the compiler command, its flags and the number of parallel compiles.
+
+    Attributes
+    ----------
+    cc : str
+        Compiler command (split like a shell word list, e.g. ``"ccache gcc"``). Default: the ``CC``
+        environment variable when set, else ``"cc"``.
+    flags : tuple of str
+        Flags for every compile and for the link. Part of the cache key.
+    jobs : int or None
+        Parallel compiles; None means ``os.cpu_count()``. Not part of the cache key.
+    """
+
+    cc: str = field(default_factory=_default_cc)
+    flags: tuple[str, ...] = ("-O2", "-g0", "-std=c99", "-fPIC")
+    jobs: int | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.cc, str) or not shlex.split(self.cc):
+            raise ValueError(f"CompilerOptions.cc must name a compiler, got {self.cc!r}")
+        if not isinstance(self.flags, tuple) or not all(isinstance(f, str) for f in self.flags):
+            raise TypeError(f"CompilerOptions.flags must be a tuple of str, got {self.flags!r}")
+        jobs = self.jobs
+        if jobs is not None and (type(jobs) is not int or jobs < 1):
+            raise ValueError(f"CompilerOptions.jobs must be None or an int >= 1, got {jobs!r}")
+
+
+@dataclass(frozen=True)
+class BuiltModel:
+    """A compiled, importable model extension.
+
+    Attributes
+    ----------
+    directory : Path
+        The build directory ``build_root / "<safe name>-<key[:16]>"``.
+    module_path : Path
+        The extension module file inside ``directory``.
+    module_name : str
+        ``"_flexarm_<safe name>_<key[:16]>"``; unique per key, so two versions load side by side.
+    key : str
+        Full sha256 hex cache key.
+    compiled : bool
+        True when this call compiled it, False for a cache hit.
+    timings : Mapping of str to float
+        Seconds spent in ``"generate"`` and ``"compile"`` (compile and link); 0.0 on a cache hit.
+    files : tuple of Path
+        The header and translation units in ``directory``.
+    """
+
+    directory: Path
+    module_path: Path
+    module_name: str
+    key: str
+    compiled: bool
+    timings: Mapping[str, float] = field(compare=False)
+    files: tuple[Path, ...]
+
+
+@dataclass(frozen=True)
+class _Target:
+    """Where and under which names one key is built."""
+
+    name: str
+    key: str
+    key_document: dict
+    directory: Path
+    module_name: str
+
+
+class _Stale(Exception):
+    """The build directory is missing, incomplete or corrupt; the message says why."""
+
+
+def _safe_name(name: object) -> str:
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name must be a non-empty str, got {name!r}")
+    return re.sub(r"[^A-Za-z0-9_]", "_", name)
+
+
+def _canonical_json(value: object) -> str:
+    try:
+        return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=True,
+                          allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"key_material must hold only JSON values (dict with str keys, list, str, "
+                        f"int, finite float, bool, None): {exc}") from exc
+
+
+def _compiler_argv(options: CompilerOptions) -> list[str]:
+    words = shlex.split(options.cc)
+    found = shutil.which(words[0])
+    if found is None:
+        raise CompilerError(
+            f"C compiler {words[0]!r} not found on PATH; install one, or choose another with "
+            f"CompilerOptions(cc=...) or the CC environment variable", [words[0]])
+    return [found, *words[1:]]
+
+
+def _compiler_identity(argv: list[str]) -> dict:
+    status = os.stat(argv[0])
+    return _identity_of(tuple(argv), status.st_mtime_ns, status.st_size)
+
+
+@functools.lru_cache(maxsize=16)
+def _identity_of(argv: tuple[str, ...], mtime_ns: int, size: int) -> dict:
+    command = [*argv, "--version"]
+    environment = {**os.environ, "LC_ALL": "C"}  # a copy: locale-independent version text
+    output = _run(command, None, f"{argv[0]} --version", environment)
+    return {"path": os.path.realpath(argv[0]), "args": list(argv[1:]), "version": output}
+
+
+def _toolchain(options: CompilerOptions) -> dict:
+    return {
+        "format": FORMAT,
+        "compiler": _compiler_identity(_compiler_argv(options)),
+        "flags": list(options.flags),
+        "cffi": cffi.__version__,
+        "soabi": sysconfig.get_config_var("SOABI"),
+        "extension_suffix": importlib.machinery.EXTENSION_SUFFIXES[0],
+        "platform": sysconfig.get_platform(),
+    }
+
+
+def _key_document(key_material: dict, options: CompilerOptions) -> dict:
+    if not isinstance(key_material, dict):
+        raise TypeError(f"key_material must be a dict, got {type(key_material).__name__}")
+    _canonical_json(key_material)  # reject non-JSON values before running the compiler
+    return {"key_material": key_material, "toolchain": _toolchain(options)}
+
+
+def cache_key(key_material: dict, options: CompilerOptions) -> str:
+    """Content hash of a model's key material and the toolchain that builds it.
+
+    Parameters
+    ----------
+    key_material : dict
+        JSON values only (structural description, generator version, hashes of the generator's
+        source and templates); key order does not matter.
+    options : CompilerOptions
+        The compiler's resolved path and ``--version`` output and the flags enter the key, with the
+        cffi version, the Python ABI (SOABI, extension suffix), the platform and :data:`FORMAT`.
+
+    Returns
+    -------
+    str
+        sha256 hex digest (64 characters), the same for the same inputs in any process.
+    """
+    return _digest(_key_document(key_material, options))
+
+
+def _digest(document: dict) -> str:
+    return hashlib.sha256(_canonical_json(document).encode("ascii")).hexdigest()
+
+
+def _sha256(path: Path) -> str:
+    with open(path, "rb") as handle:
+        return hashlib.file_digest(handle, "sha256").hexdigest()
+
+
+def _silent(message: str) -> None:
+    """Progress sink used when the caller gives none."""
+
+
+def build_model(name: str, key_material: dict, generate: Callable[[], CSources], build_root: Path,
+                options: CompilerOptions | None = None,
+                progress: Callable[[str], None] | None = None) -> BuiltModel:
+    """Return the compiled extension of a model, building it only when no valid build exists.
+
+    Parameters
+    ----------
+    name : str
+        Model name; characters other than ASCII letters, digits and '_' become '_' in file names.
+    key_material : dict
+        JSON description of everything the generated C depends on (see :func:`cache_key`),
+        including the name when the C text mentions it.
+    generate : callable () -> CSources
+        Produces the C texts; called only when a build is needed.
+    build_root : Path
+        Directory holding the build directories, their lock files and temporary build directories.
+    options : CompilerOptions, optional
+        Defaults to ``CompilerOptions()`` (compiler from ``CC``, else ``cc``).
+    progress : callable (str) -> None, optional
+        Receives messages such as ``"compiling 3/6 files"``.
+
+    Returns
+    -------
+    BuiltModel
+        ``compiled`` is False for a cache hit: the directory held a manifest matching the key,
+        every file matched its recorded sha256 and the module imported.
+
+    Raises
+    ------
+    CompilerError
+        The compiler is missing, a compile or the link fails, or the built module does not import.
+        A failed compile keeps its sources in the scratch directory named in the message
+        (``.<directory name>.tmp-*``, never taken for a build) until the next build of the key.
+    """
+    options = CompilerOptions() if options is None else options
+    report = progress or _silent
+    target = _target(name, key_material, options, Path(build_root))
+    with contextlib.suppress(_Stale):
+        return _cached(target, report)
+    target.directory.parent.mkdir(parents=True, exist_ok=True)
+    with _exclusive_lock(target.directory.with_name(target.directory.name + ".lock"), report):
+        try:
+            return _cached(target, report)
+        except _Stale as stale:
+            if target.directory.exists():
+                report(f"rebuilding {target.directory.name}: {stale}")
+        return _build(target, generate, options, report)
+
+
+def _target(name: str, key_material: dict, options: CompilerOptions, build_root: Path) -> _Target:
+    safe = _safe_name(name)
+    document = _key_document(key_material, options)
+    key = _digest(document)
+    return _Target(name=name, key=key, key_document=document,
+                   directory=build_root / f"{safe}-{key[:16]}",
+                   module_name=f"_flexarm_{safe}_{key[:16]}")
+
+
+@contextlib.contextmanager
+def _exclusive_lock(path: Path, report: Callable[[str], None]) -> Iterator[None]:
+    with open(path, "a+b") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            report(f"waiting for another process building {path.stem}")
+            fcntl.flock(handle, fcntl.LOCK_EX)
+        yield  # closing the file releases the lock, also when the process dies
+
+
+def _read_manifest(target: _Target) -> dict:
+    try:
+        manifest = json.loads((target.directory / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise _Stale(f"no readable {MANIFEST} ({exc})") from exc
+    expected = {"format": FORMAT, "key": target.key, "module_name": target.module_name}
+    if not isinstance(manifest, dict) or any(manifest.get(k) != v for k, v in expected.items()):
+        raise _Stale(f"{MANIFEST} does not describe key {target.key[:16]}")
+    types = {"module_file": str, "header": str, "sources": list, "sha256": dict}
+    if any(not isinstance(manifest.get(k), t) for k, t in types.items()):
+        raise _Stale(f"{MANIFEST} lacks one of {sorted(types)}")
+    if manifest["module_file"] not in manifest["sha256"]:
+        raise _Stale(f"{MANIFEST} lists no checksum of the module")
+    return manifest
+
+
+def _check_files(directory: Path, manifest: dict) -> None:
+    for file_name, digest in sorted(manifest["sha256"].items()):
+        try:
+            actual = _sha256(directory / file_name)
+        except OSError as exc:
+            raise _Stale(f"cannot read {file_name} ({exc})") from exc
+        if actual != digest:
+            raise _Stale(f"checksum mismatch for {file_name}")
+
+
+def _cached(target: _Target, report: Callable[[str], None]) -> BuiltModel:
+    manifest = _read_manifest(target)
+    _check_files(target.directory, manifest)
+    module_path = target.directory / manifest["module_file"]
+    try:
+        load_extension(module_path)
+    except ImportError as exc:
+        raise _Stale(f"module does not import ({exc})") from exc
+    report(f"cache hit: {target.directory}")
+    names = [manifest["header"], *manifest["sources"]]
+    return BuiltModel(directory=target.directory, module_path=module_path,
+                      module_name=target.module_name, key=target.key, compiled=False,
+                      timings={"generate": 0.0, "compile": 0.0},
+                      files=tuple(target.directory / n for n in names))
+
+
+def _remove_leftovers(target: _Target) -> None:
+    """Delete temporary directories of killed builds of this key (the caller holds its lock)."""
+    pattern = f".{target.directory.name}.*-*"
+    for leftover in sorted(target.directory.parent.glob(pattern)):
+        shutil.rmtree(leftover)
+
+
+def _build(target: _Target, generate: Callable[[], CSources], options: CompilerOptions,
+           report: Callable[[str], None]) -> BuiltModel:
+    _remove_leftovers(target)
+    argv = _compiler_argv(options)
+    scratch = Path(tempfile.mkdtemp(prefix=f".{target.directory.name}.tmp-",
+                                    dir=target.directory.parent))
+    try:
+        report(f"generating C for {target.name}")
+        start = time.perf_counter()
+        sources = _checked(generate())
+        generated = time.perf_counter()
+        module_file = _compile_and_link(scratch, sources, target, argv, options, report)
+        compiled = time.perf_counter()
+        _write_manifest(scratch, target, sources, module_file)
+        scratch.chmod(0o755)  # mkdtemp made it private; a cache is read by whoever may run it
+        _install(scratch, target.directory)
+    except CompilerError:
+        raise  # scratch stays for inspection; the next build of this key deletes it
+    except BaseException:
+        shutil.rmtree(scratch)
+        raise
+    _check_import(target.directory / module_file, argv)
+    return BuiltModel(directory=target.directory, module_path=target.directory / module_file,
+                      module_name=target.module_name, key=target.key, compiled=True,
+                      timings={"generate": generated - start, "compile": compiled - generated},
+                      files=tuple(target.directory / n for n in _written_names(sources)))
+
+
+def _checked(sources: object) -> CSources:
+    if not isinstance(sources, CSources):
+        raise TypeError(f"generate() must return CSources, got {type(sources).__name__}")
+    return sources
+
+
+def _written_names(sources: CSources) -> list[str]:
+    return [sources.header_name, *(file_name for file_name, _ in sources.sources)]
+
+
+def _compile_and_link(scratch: Path, sources: CSources, target: _Target, argv: list[str],
+                      options: CompilerOptions, report: Callable[[str], None]) -> str:
+    c_files = _write_sources(scratch, sources, target.module_name)
+    objects = _compile_all(scratch, c_files, argv, options, report)
+    module_file = target.module_name + importlib.machinery.EXTENSION_SUFFIXES[0]
+    report(f"linking {module_file}")
+    link = [*argv, *options.flags, "-shared", *objects, "-o", module_file, *_link_libraries()]
+    _run(link, scratch, f"linking {module_file}")
+    for object_file in objects:
+        (scratch / object_file).unlink()
+    return module_file
+
+
+def _write_sources(scratch: Path, sources: CSources, module_name: str) -> list[str]:
+    """Write header, translation units and the cffi module C; return the C file names."""
+    cffi_file = module_name + ".c"
+    if cffi_file in dict(sources.sources):
+        raise ValueError(f"CSources.sources: {cffi_file!r} is reserved for the cffi module")
+    (scratch / sources.header_name).write_bytes(sources.header.encode("utf-8"))
+    for file_name, text in (*sources.sources, *sources.data_files):
+        (scratch / file_name).write_bytes(text.encode("utf-8"))
+    ffi = cffi.FFI()
+    ffi.cdef(sources.cdef)
+    ffi.set_source(module_name, f'#include "{sources.header_name}"', compiler_verbose=False)
+    ffi.emit_c_code(str(scratch / cffi_file))
+    return [cffi_file, *(file_name for file_name, _ in sources.sources)]
+
+
+def _include_flags() -> list[str]:
+    paths = sysconfig.get_paths()
+    directories = dict.fromkeys([paths["include"], paths["platinclude"], "."])
+    return [f"-I{directory}" for directory in directories]
+
+
+def _link_libraries() -> list[str]:
+    lookup = ["-undefined", "dynamic_lookup"] if sys.platform == "darwin" else []
+    return [*lookup, "-lm"]
+
+
+def _compile_all(scratch: Path, c_files: list[str], argv: list[str], options: CompilerOptions,
+                 report: Callable[[str], None]) -> list[str]:
+    """Compile each C file to an object file in parallel; raise the first failure in file order."""
+    objects = [c_file[:-2] + ".o" for c_file in c_files]
+    commands = [[*argv, *options.flags, *_include_flags(), "-c", c_file, "-o", object_file]
+                for c_file, object_file in zip(c_files, objects)]
+    workers = min(options.jobs or os.cpu_count() or 1, len(commands))
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(_run, command, scratch, f"compiling {c_file}")
+                   for command, c_file in zip(commands, c_files)]
+        for done, future in enumerate(as_completed(futures), start=1):
+            if future.exception() is not None:
+                _cancel(futures)
+                break
+            report(f"compiling {done}/{len(futures)} files")
+    for future in futures:
+        if not future.cancelled():
+            future.result()
+    return objects
+
+
+def _cancel(futures: list) -> None:
+    for future in futures:
+        future.cancel()
+
+
+def _run(command: list[str], cwd: Path | None, what: str, environment: dict | None = None) -> str:
+    """Run a compiler command; return its output or raise CompilerError carrying it."""
+    try:
+        result = subprocess.run(command, cwd=cwd, env=environment, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True, errors="replace", check=False)
+    except OSError as exc:
+        raise CompilerError(f"{what}: cannot run the compiler ({exc})", command) from exc
+    if result.returncode != 0:
+        where = f" (in {cwd})" if cwd is not None else ""
+        raise CompilerError(f"{what} failed with exit status {result.returncode}{where}", command,
+                            result.stdout)
+    return result.stdout
+
+
+def _write_manifest(scratch: Path, target: _Target, sources: CSources, module_file: str) -> None:
+    """Write manifest.json last: the sha256 of every file and what the key was made of."""
+    manifest = {
+        "format": FORMAT,
+        "name": target.name,
+        "key": target.key,
+        "module_name": target.module_name,
+        "module_file": module_file,
+        "header": sources.header_name,
+        "sources": [file_name for file_name, _ in sources.sources],
+        "sha256": {path.name: _sha256(path) for path in sorted(scratch.iterdir())},
+        "key_document": target.key_document,
+    }
+    text = json.dumps(manifest, indent=2, sort_keys=True, ensure_ascii=True) + "\n"
+    (scratch / MANIFEST).write_bytes(text.encode("ascii"))
+
+
+def _install(scratch: Path, directory: Path) -> None:
+    """Rename the finished build into place, moving any stale directory aside first."""
+    if directory.exists() or directory.is_symlink():
+        aside = Path(tempfile.mkdtemp(prefix=f".{directory.name}.old-", dir=directory.parent))
+        os.rename(directory, aside / "stale")
+        os.rename(scratch, directory)
+        shutil.rmtree(aside)
+    else:
+        os.rename(scratch, directory)
+
+
+def _check_import(module_path: Path, argv: list[str]) -> None:
+    try:
+        load_extension(module_path)
+    except ImportError as exc:
+        shutil.rmtree(module_path.parent)
+        raise CompilerError(f"the built module {module_path.name} does not import: {exc}",
+                            argv) from exc
