@@ -9,7 +9,9 @@ are loaded at run time.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import json
 from importlib import resources
 from pathlib import Path
 
@@ -17,22 +19,27 @@ from . import __version__
 from .compile import CompilerOptions, build_model, cache_key
 from .loader import load_extension
 from .model import BuildInfo, Model
-from .robot import Robot, default_robot
+from .robot import Joint, Link, ModeCounts, Robot, Section, default_robot
 from .structure import Structure, c_prefix, parameter_names, structure_of
+
+MODEL_FILE = "model.json"
+"""Stored in the build directory for :func:`load`: the robot the model was first built for and the
+generated operation counts (deterministic values only, so a build directory is reproducible)."""
 
 STATEMENTS_PER_PART = 1500
 """Largest C function the printer emits: gcc's time explodes on one huge function."""
 
 
 def _source_digest() -> str:
-    """sha256 over the generator's modules, the shared structure module and the templates."""
+    """sha256 over the generator's modules, the templates, and the runtime modules that shape a build."""
     digest = hashlib.sha256()
     packages = (("flexarm.generator", ".py"), ("flexarm.templates", ".tmpl"))
     for package, suffix in packages:
         for entry in sorted(resources.files(package).iterdir(), key=lambda e: e.name):
             if entry.name.endswith(suffix):
                 digest.update(entry.name.encode() + b"\0" + entry.read_bytes())
-    digest.update(resources.files("flexarm").joinpath("structure.py").read_bytes())
+    for shared in ("structure.py", "build.py"):   # parameter layout; files written beside the C
+        digest.update(resources.files("flexarm").joinpath(shared).read_bytes())
     return digest.hexdigest()
 
 
@@ -72,13 +79,54 @@ def build(robot: Robot | None = None, *, build_dir: str | Path = "build",
 
     def generate():
         from .generator import generate_sources
-        return generate_sources(structure, model_meta(robot.name, structure, key), stats, progress,
-                                STATEMENTS_PER_PART)
+        sources = generate_sources(structure, model_meta(robot.name, structure, key), stats, progress,
+                                   STATEMENTS_PER_PART)
+        stored = {"robot": robot_to_dict(robot), "op_count": stats["op_count"]}
+        return dataclasses.replace(sources, data_files=((MODEL_FILE, json.dumps(stored, indent=1) + "\n"),))
 
     built = build_model(robot.name, material, generate, Path(build_dir), options, progress)
     assert built.key == key, "the compile stage keyed the build differently from the header"
     ffi, lib = load_extension(built)
     timings = {**{k: v for k, v in stats.items() if k != "op_count"}, **dict(built.timings)}
-    info = BuildInfo(built.directory, built.key, built.compiled, timings,
-                     sum(stats["op_count"].values()) if "op_count" in stats else None)
+    op_count = json.loads((built.directory / MODEL_FILE).read_text())["op_count"]
+    info = BuildInfo(built.directory, built.key, built.compiled, timings, sum(op_count.values()))
     return Model(robot, structure, ffi, lib, c_prefix(robot.name), info)
+
+
+def robot_to_dict(robot: Robot) -> dict:
+    """The robot description as JSON values (floats round-trip exactly through JSON)."""
+    return dataclasses.asdict(robot)
+
+
+def robot_from_dict(data: dict) -> Robot:
+    """Inverse of :func:`robot_to_dict`."""
+    links = tuple(Link(**{**link, "section": Section(**{**link["section"], "rotary_inertia": tuple(
+        link["section"]["rotary_inertia"])}), "modes": ModeCounts(**link["modes"]),
+        "tip_inertia": tuple(link["tip_inertia"])}) for link in data["links"])
+    return Robot(data["name"], tuple(Joint(**j) for j in data["joints"]), links, tuple(data["gravity"]))
+
+
+def load(path: str | Path, robot: Robot | None = None) -> Model:
+    """Load a built model from its build directory, without SymPy or a compiler.
+
+    Parameters
+    ----------
+    path : path
+        A directory ``build/<name>-<key>/`` made by :func:`build` or ``gen-arm``.
+    robot : Robot, optional
+        Physical parameters to load (its structure must be the model's); default: the robot the
+        directory was first built for.
+    """
+    directory = Path(path)
+    manifest_file = directory / "manifest.json"
+    if not manifest_file.is_file():
+        raise FileNotFoundError(f"{directory} is not a flexarm build directory (no manifest.json)")
+    manifest = json.loads(manifest_file.read_text())
+    stored_data = json.loads((directory / MODEL_FILE).read_text())
+    stored = robot_from_dict(stored_data["robot"])
+    structure = structure_of(stored)
+    if structure.as_dict() != manifest["key_document"]["key_material"]["structure"]:
+        raise ValueError(f"{directory}: {MODEL_FILE} does not match the structure the model was built for")
+    ffi, lib = load_extension(directory)
+    info = BuildInfo(directory, manifest["key"], compiled=False, op_count=sum(stored_data["op_count"].values()))
+    return Model(robot or stored, structure, ffi, lib, c_prefix(stored.name), info)

@@ -1,0 +1,49 @@
+"""Arms derived from the embedded default: the rule behind ``gen-arm --links N --modes M``.
+
+The paper's two-link arm (:func:`flexarm.robot.default_robot`) is stretched or shrunk to ``n_links``
+links: link i takes the default's link i, and links beyond the default's repeat its last link. Every
+link but the last carries at its tip a motor like link 1's (the default's motor of joint 2); the last
+link's tip is free (no payload). Joints beyond the default's repeat its last joint. Each link gets
+``n_modes`` modes of every active family: by default the families the default arm uses (``y``).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+from .robot import FAMILIES, ModeCounts, Robot, default_robot
+
+
+def default_arm(n_links: int = 2, n_modes: int = 3, families: tuple[str, ...] | None = None) -> Robot:
+    """The default arm with ``n_links`` links and ``n_modes`` modes per active family.
+
+    Parameters
+    ----------
+    n_links : int
+        Number of links, at least 1.
+    n_modes : int
+        Modes of each active family on every link; 0 gives the rigid arm.
+    families : tuple of str, optional
+        Active families, a subset of ``FAMILIES``; default: those the embedded arm uses.
+    """
+    base = default_robot()
+    if isinstance(n_links, bool) or not isinstance(n_links, int) or n_links < 1:
+        raise ValueError(f"n_links must be an integer >= 1, got {n_links!r}")
+    if isinstance(n_modes, bool) or not isinstance(n_modes, int) or n_modes < 0:
+        raise ValueError(f"n_modes must be an integer >= 0, got {n_modes!r}")
+    active = families if families is not None else tuple(f for f, c in base.links[0].modes.items() if c)
+    unknown = [f for f in active if f not in FAMILIES]
+    if unknown:
+        raise ValueError(f"unknown mode families {unknown}: choose from {', '.join(FAMILIES)}")
+    motor = (base.links[0].tip_mass, base.links[0].tip_inertia)
+    links, joints = [], []
+    for i in range(n_links):
+        source = base.links[min(i, base.n_links - 1)]
+        tip_mass, tip_inertia = motor if i < n_links - 1 else (0.0, (0.0, 0.0, 0.0))
+        links.append(replace(source, modes=ModeCounts(**{f: n_modes for f in active}),
+                             tip_mass=tip_mass, tip_inertia=tip_inertia))
+        joints.append(base.joints[min(i, base.n_links - 1)])
+    robot = Robot(base.name, tuple(joints), tuple(links), base.gravity)
+    if robot == base:
+        return base
+    modes = f"{n_modes}{''.join(f[0] for f in active)}" if n_modes else "rigid"
+    return replace(robot, name=f"arm-{n_links}link-{modes}")

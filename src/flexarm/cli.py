@@ -1,0 +1,108 @@
+"""Command line: ``gen-arm`` generates, compiles and summarises a model.
+
+``gen-arm --links 2 --modes 3`` builds an arm derived from the embedded default by the rule of
+:mod:`flexarm.arms`; ``--robot FILE.toml`` builds a described robot instead. The summary names the
+degrees of freedom, the coordinates, the operation count, the time of each stage and where the model
+is; ``--emit-c DIR`` also writes the standalone C (header and sources, no Python) to DIR.
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from .arms import default_arm
+from .compile import CompilerError, CompilerOptions
+from .robot import FAMILIES, RobotDescriptionError, load_robot
+from .structure import c_prefix
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="gen-arm", description="Generate and compile the dynamics of a flexible-link robot arm.")
+    parser.add_argument("--links", type=int, default=2, help="number of links (default 2)")
+    parser.add_argument("--modes", type=int, default=3,
+                        help="modes per active family on every link; 0 for a rigid arm (default 3)")
+    parser.add_argument("--families", default=None,
+                        help=f"comma-separated active families among {', '.join(FAMILIES)} (default: y)")
+    parser.add_argument("--robot", type=Path, help="robot description (TOML); overrides --links/--modes")
+    parser.add_argument("--out", type=Path, default=Path("build"), help="build directory (default ./build)")
+    parser.add_argument("--emit-c", type=Path, metavar="DIR", help="also write the standalone C files to DIR")
+    parser.add_argument("--cc", default=None, help="C compiler (default: $CC or cc)")
+    parser.add_argument("--quiet", action="store_true", help="print only the summary")
+    return parser
+
+
+def _robot(args):
+    if args.robot is not None:
+        return load_robot(args.robot)
+    families = tuple(f.strip() for f in args.families.split(",")) if args.families else None
+    return default_arm(args.links, args.modes, families)
+
+
+def _progress(quiet: bool):
+    start = time.perf_counter()
+
+    def report(message: str) -> None:
+        if not quiet:
+            print(f"[{time.perf_counter() - start:7.2f} s] {message}", file=sys.stderr, flush=True)
+    return report
+
+
+def parameters_header(model) -> str:
+    """C header defining the model's runtime parameter array for its robot (``<prefix>PARAMETERS``)."""
+    prefix = c_prefix(model.robot.name)
+    rows = [f"    {float(value)!r}, /* {name} */" for name, value in zip(model.parameter_names, model.parameters)]
+    return (f"/* Runtime parameters of \"{model.robot.name}\" for the flexarm model in the same folder.\n"
+            f" * Regenerate with gen-arm --emit-c after changing the robot; the code need not change. */\n"
+            f"static const double {prefix}PARAMETERS[{len(rows)}] = {{\n" + "\n".join(rows) + "\n};\n")
+
+
+def _emit_c(model, directory: Path) -> list[Path]:
+    """Copy the standalone C (header, sources) and write the parameter header into ``directory``."""
+    directory.mkdir(parents=True, exist_ok=True)
+    sources = sorted(p for p in model.info.directory.iterdir()
+                     if p.suffix in (".c", ".h") and not p.name.startswith("_flexarm_"))
+    written = [Path(shutil.copy2(p, directory / p.name)) for p in sources]
+    parameters = directory / f"{c_prefix(model.robot.name)}parameters.h"
+    parameters.write_text(parameters_header(model))
+    return [*written, parameters]
+
+
+def summary(model) -> str:
+    """The lines ``gen-arm`` prints about a built model."""
+    info = model.info
+    stages = ("derive", "optimise", "print", "compile") if info.compiled else ()
+    timing = ", ".join(f"{stage} {info.timings[stage]:.2f} s" for stage in stages if stage in info.timings)
+    lines = [f"model        {model.robot.name} ({model.n_links} links)",
+             f"dof          {model.ndof}: {', '.join(model.coordinates)}",
+             f"parameters   {len(model.parameter_names)} runtime values",
+             f"operations   {info.op_count} (all routines; CSE'd, SymPy count_ops)",
+             f"build        {'compiled' if info.compiled else 'cached (no SymPy, no compiler)'}"
+             + (f": {timing}" if timing else ""),
+             f"location     {info.directory}"]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .build import build
+
+    args = _parser().parse_args(argv)
+    try:
+        robot = _robot(args)
+        options = CompilerOptions(cc=args.cc) if args.cc else CompilerOptions()
+        model = build(robot, build_dir=args.out, options=options, progress=_progress(args.quiet))
+    except (RobotDescriptionError, ValueError, CompilerError) as error:
+        print(f"gen-arm: error: {error}", file=sys.stderr)
+        return 2
+    print(summary(model))
+    if args.emit_c is not None:
+        written = _emit_c(model, args.emit_c)
+        print(f"standalone C {', '.join(str(p) for p in written)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
