@@ -18,6 +18,7 @@ from string import Template
 
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
+from sympy.printing.precedence import PRECEDENCE
 
 from flexarm.compile import CSources
 from flexarm.structure import c_prefix
@@ -49,10 +50,10 @@ class ArrayPrinter(C99CodePrinter):
     def _print_Pow(self, expr):
         base, exponent = expr.args
         if exponent.is_Integer and 2 <= exponent <= 4:
-            factor = self.parenthesize(base, 1000)
+            factor = self.parenthesize(base, PRECEDENCE["Pow"])
             return "(" + "*".join([factor] * int(exponent)) + ")"
         if exponent == -1:
-            return f"(1.0/{self.parenthesize(base, 1000)})"
+            return f"(1.0/{self.parenthesize(base, PRECEDENCE['Pow'])})"
         return super()._print_Pow(expr)
 
 

@@ -1,0 +1,143 @@
+"""The generator's own stages: derivation structure, CSE routines, C printing, and the compiled model
+against the same expressions evaluated by Python."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from flexarm.arms import default_arm
+from flexarm.build import key_material, model_meta
+from flexarm.generator import generate_sources
+from flexarm.generator.c_printer import ArrayPrinter, print_routine
+from flexarm.generator.derivation import derive
+from flexarm.generator.optimise import make_routine, make_routines
+from flexarm.generator.python_eval import python_function
+from flexarm.structure import parameter_names, structure_of
+
+
+def small_structure():
+    return structure_of(default_arm(2, 2))
+
+
+def test_printer_maps_inputs_to_array_slots_and_expands_small_powers():
+    x0, p3, t = sp.symbols("x_0 p_3 T1_00", real=True)
+    printer = ArrayPrinter({})
+    assert printer.doprint(x0 * p3) == "p[3]*x[0]"
+    assert printer.doprint(t ** 2) == "(v_T1_00*v_T1_00)"
+    assert printer.doprint(1 / t) == "(1.0/v_T1_00)"
+    assert printer.doprint(sp.cos(x0)) == "cos(x[0])"
+
+
+def test_parts_keep_every_statement_and_route_crossing_temporaries_through_w():
+    routine = make_routine(derive(small_structure()), "mass_matrix")
+    parts, main, work = print_routine("fa_t_", routine, statements_per_part=20)
+    assert len(parts) == math.ceil((len(routine.statements) + len(routine.outputs)) / 20)
+    assert work > 0 and f"double w[{work}];" in main
+    body = "".join(definition for _, definition in parts)
+    assert body.count(" = ") == len(routine.statements) + len(routine.outputs)
+
+
+def test_planar_arm_has_no_out_of_plane_terms():
+    """Structural zeros vanish symbolically: a planar y-mode arm never reads g_z or sin/cos of a twist."""
+    structure = small_structure()
+    names = parameter_names(structure)
+    gz = sp.Symbol(f"p_{names.index('gz')}", real=True)
+    for routine in make_routines(derive(structure)).values():
+        used = set().union(*(e.free_symbols for _, e in routine.statements),
+                           *(e.free_symbols for _, _, e in routine.outputs))
+        assert gz not in used, routine.name
+    assert not any(name.startswith(("cosalpha", "sinalpha", "d1", "theta0")) for name in names)
+
+
+def test_generated_sources_are_byte_identical_across_processes():
+    """Same input, same bytes, whatever the hash seed (no set iteration anywhere)."""
+    script = ("import sys, hashlib; from flexarm.arms import default_arm; from flexarm.structure import structure_of;"
+              "from flexarm.build import model_meta; from flexarm.generator import generate_sources;"
+              "s = structure_of(default_arm(2, 1)); src = generate_sources(s, model_meta('r', s, 'k'));"
+              "print(hashlib.sha256(repr(src).encode()).hexdigest())")
+    digests = {subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
+                              env={"PYTHONHASHSEED": seed, "PATH": ""}).stdout for seed in ("1", "2")}
+    assert len(digests) == 1
+
+
+def test_key_material_is_structural_only():
+    robot = default_arm(2, 3)
+    longer = robot.__class__(robot.name, robot.joints, tuple(
+        link.__class__(**{**link.__dict__, "length": 0.6}) for link in robot.links), robot.gravity)
+    assert key_material(robot.name, structure_of(robot)) == key_material(robot.name, structure_of(longer))
+    assert key_material(robot.name, structure_of(robot)) != key_material(robot.name, structure_of(default_arm(2, 2)))
+
+
+@pytest.mark.compiles
+def test_compiled_c_equals_python_evaluation_of_the_same_expressions(built_model):
+    robot = default_arm(2, 2)
+    model = built_model(robot)
+    structure = structure_of(robot)
+    routines = make_routines(derive(structure))
+    dynamics, potential = python_function(routines["dynamics"]), python_function(routines["potential"])
+    rng = np.random.default_rng(3)
+    p = model.parameters
+    for _ in range(5):
+        x = rng.normal(size=model.ndof) * 0.01
+        x[list(model.joint_indices)] = rng.uniform(-3, 3, model.n_links)
+        xd, tau = rng.normal(size=model.ndof), rng.normal(size=model.n_links)
+        reference = dynamics(x, xd, tau, p)
+        lower = np.tril_indices(model.ndof)
+        mass = np.zeros((model.ndof, model.ndof))
+        mass[lower] = reference["I"]
+        mass = mass + np.tril(mass, -1).T
+        np.testing.assert_allclose(model.mass_matrix(x), mass, rtol=1e-13, atol=1e-13 * np.abs(mass).max())
+        re = model.rhs(x, xd, tau)
+        np.testing.assert_allclose(re, reference["Re"], rtol=1e-13, atol=1e-13 * np.abs(re).max())
+        assert model.energy(x, xd)[1] == pytest.approx(potential(x, p)["V"][0], rel=1e-13, abs=1e-15)
+
+
+@pytest.mark.compiles
+def test_inverse_dynamics_inverts_accel(built_model):
+    model = built_model(default_arm(2, 3))
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=model.ndof) * 1e-3
+    xd, tau = rng.normal(size=model.ndof) * 0.1, np.array([0.3, -0.1])
+    forces = model.inverse_dynamics(x, xd, model.accel(x, xd, tau))
+    expected = np.zeros(model.ndof)
+    expected[list(model.joint_indices)] = tau
+    np.testing.assert_allclose(forces, expected, atol=1e-9 * np.abs(model.mass_matrix(x)).max())
+
+
+@pytest.mark.compiles
+def test_model_checks_shapes_and_reports_non_positive_definite(built_model):
+    model = built_model(default_arm(2, 3))
+    with pytest.raises(ValueError, match=r"x must have shape \(8,\), got \(7,\)"):
+        model.mass_matrix(np.zeros(7))
+    with pytest.raises(ValueError, match=r"tau must have shape \(2,\)"):
+        model.accel(np.zeros(8), np.zeros(8), np.zeros(3))
+    bad = np.zeros(8)
+    bad[1] = np.nan
+    from flexarm import ModelEvaluationError
+    with pytest.raises(ModelEvaluationError, match=r"not positive definite .* d1_1=nan"):
+        model.accel(bad, np.zeros(8), np.zeros(2))
+    with pytest.raises(ModelEvaluationError, match=r"state 1 of the batch"):
+        model.accel_batch(np.vstack([np.zeros(8), bad]), np.zeros((2, 8)), np.zeros((2, 2)))
+
+
+@pytest.mark.compiles
+def test_batch_equals_single_calls(built_model):
+    model = built_model(default_arm(2, 3))
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(50, model.ndof)) * 1e-3
+    xd, tau = rng.normal(size=(50, model.ndof)), rng.normal(size=(50, 2))
+    batch = model.accel_batch(x, xd, tau)
+    np.testing.assert_array_equal(batch, np.array([model.accel(*row) for row in zip(x, xd, tau)]))
+
+
+def test_model_meta_lists_coordinates_in_model_order():
+    structure = small_structure()
+    meta = model_meta("m", structure, "k")
+    assert meta["coordinates"] == ["q1", "d1_1", "d1_2", "q2", "d2_1", "d2_2"]
+    sources = generate_sources(structure, meta)
+    assert "q1, d1_1, d1_2, q2, d2_1, d2_2" in sources.header
