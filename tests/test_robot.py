@@ -1,0 +1,446 @@
+"""The robot description stage: the TOML format, its checks, and the packaged paper arm.
+
+References: the paper's Table 1 (Korayem et al. 2016), the section formulas of a solid rectangle
+worked by hand, MODEL.md's 0.432 / 0.20939 kg/m, and Saint-Venant's exact series for the torsion
+constant of a rectangle. Fast: no compiler, no SymPy.
+"""
+import math
+from pathlib import Path
+
+import pytest
+
+import flexarm
+import flexarm.modes
+from flexarm.robot import (DEFAULT_ROBOT_PATH, ModeCounts, RobotDescriptionError, default_robot,
+                           load_robot, rectangle_section, rectangle_torsion_constant,
+                           robot_from_dict)
+
+# Table 1 of the paper, as printed (rotary inertia is printed x 1e-4).
+TABLE1 = {
+    "length": (0.5, 0.5),
+    "height": (0.04, 0.0517),
+    "thickness": (0.004, 0.0015),
+    "EI_z": (14.93, 1.017),
+    "mass_per_length": (0.504, 0.2442),
+    "rotary_inertia": ((0.584e-4, 0.578e-4, 0.00578e-4), (0.4685e-4, 0.4681e-4, 0.0004e-4)),
+    "motor_mass": 0.495, "G": 27e9, "kappa": 5 / 6, "Kv": 1100.0, "gamma": 0.2,
+}
+
+
+def arm() -> dict:
+    """A valid two-link description (link 1 rectangle, link 2 properties), as tomllib gives it."""
+    return {
+        "name": "test-arm",
+        "gravity": [0.0, 0.0, -9.81],
+        "joints": [{}, {"alpha": 0.3, "d": 0.1, "theta0": -0.2}],
+        "links": [
+            {"length": 0.5, "modes": {"y": 2, "z": 1}, "kelvin_voigt": 1100.0, "air_damping": 0.2,
+             "motor_mass": 0.495, "motor_inertia": [1e-5, 2e-5, 3e-5],
+             "section": {"shape": "rectangle", "height": 0.04, "thickness": 0.004,
+                         "E": 70e9, "G": 27e9, "density": 2700.0}},
+            {"length": 0.4, "theory": "euler-bernoulli", "modes": {"y": 1, "torsion": 1},
+             "section": {"shape": "properties", "E": 70e9, "G": 27e9, "EA": 5e6, "EI_y": 1200.0,
+                         "EI_z": 1.0, "GJ": 1.5, "kappa": 0.8, "shear_area_y": 7e-5,
+                         "shear_area_z": 8e-5, "mass_per_length": 0.25,
+                         "rotary_inertia": [4e-5, 3e-5, 1e-5]}},
+        ],
+    }
+
+
+def error_of(data: dict) -> str:
+    """The message robot_from_dict raises for ``data`` (source ``arm.toml``)."""
+    with pytest.raises(RobotDescriptionError) as info:
+        robot_from_dict(data, "arm.toml")
+    return str(info.value)
+
+
+# --------------------------------------------------------------------------------- the paper arm
+
+def test_default_robot_is_table1():
+    robot = default_robot()
+    assert robot.name == "paper-2link"
+    assert robot.gravity == (0.0, 0.0, -9.81)
+    assert all((j.alpha, j.d, j.theta0) == (0.0, 0.0, 0.0) for j in robot.joints)
+    for i, link in enumerate(robot.links):
+        s = link.section
+        assert link.length == TABLE1["length"][i]
+        assert s.EI_z == TABLE1["EI_z"][i]
+        assert s.mass_per_length == TABLE1["mass_per_length"][i]
+        assert s.rotary_inertia == pytest.approx(TABLE1["rotary_inertia"][i], rel=1e-12)
+        assert (s.G, s.E) == (TABLE1["G"], 70e9)
+        area = TABLE1["height"][i] * TABLE1["thickness"][i]
+        assert s.kGA_y == s.kGA_z == pytest.approx(TABLE1["kappa"] * TABLE1["G"] * area, rel=1e-15)
+        assert (link.kelvin_voigt, link.air_damping) == (TABLE1["Kv"], TABLE1["gamma"])
+        assert (link.theory, link.modes) == ("timoshenko", ModeCounts(y=3))
+    assert robot.links[0].tip_mass == TABLE1["motor_mass"]      # motor of joint 2
+    assert robot.links[1].tip_mass == 0.0                        # no payload
+    assert robot.links[0].tip_inertia == robot.links[1].tip_inertia == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("i", [0, 1])
+def test_default_robot_derived_numbers_follow_the_rectangle_formulas(i):
+    """EA, EI_y, GJ of paper_arm.toml are written to 5 significant digits: within 5e-5."""
+    s = default_robot().links[i].section
+    ref = rectangle_section(TABLE1["height"][i], TABLE1["thickness"][i], E=70e9, G=27e9,
+                            density=2700.0)
+    for name in ("EA", "EI_y", "GJ"):
+        assert getattr(s, name) == pytest.approx(getattr(ref, name), rel=5e-5), name
+    # E = 70 GPa agrees with Table 1's EI_z and the section (69.98 and 69.94 GPa): within 0.1 %.
+    assert ref.EI_z == pytest.approx(TABLE1["EI_z"][i], rel=1e-3)
+
+
+def test_default_path_is_the_packaged_file():
+    assert DEFAULT_ROBOT_PATH.name == "paper_arm.toml"
+    assert load_robot(DEFAULT_ROBOT_PATH) == default_robot()
+    assert (flexarm.load_robot, flexarm.default_robot) == (load_robot, default_robot)
+    assert flexarm.RobotDescriptionError is RobotDescriptionError
+
+
+# ------------------------------------------------------------------------- rectangle derivations
+
+def test_rectangle_section_hand_numbers():
+    """Link 1 of the paper (40 x 4 mm), worked by hand: A = 1.6e-4 m^2, I_z = 6.4e-8 * 0.04 / 12."""
+    s = rectangle_section(0.04, 0.004, E=70e9, G=27e9, density=2700.0)
+    assert s.EA == pytest.approx(1.12e7, rel=1e-12)
+    assert s.EI_z == pytest.approx(14.933333333333, rel=1e-12)     # 70e9 * 2.1333e-10
+    assert s.EI_y == pytest.approx(1493.3333333333, rel=1e-12)     # 70e9 * 2.1333e-8
+    assert s.kGA_y == s.kGA_z == pytest.approx(3.6e6, rel=1e-12)   # 5/6 * 27e9 * 1.6e-4
+    assert s.mass_per_length == pytest.approx(0.432, rel=1e-12)    # MODEL.md, Table 2's rho A
+    assert s.rotary_inertia == pytest.approx((5.8176e-5, 5.76e-5, 5.76e-7), rel=1e-12)
+    # GJ: c = 1/3 - 0.21 * 0.1 * (1 - 1e-4/12) = 0.31233350833, J = c * 0.04 * 0.004^3
+    assert s.GJ == pytest.approx(27e9 * 0.3123335083333 * 2.56e-9, rel=1e-12)
+
+
+def test_rectangle_link2_mass_per_length_is_model_md():
+    s = rectangle_section(0.0517, 0.0015, E=70e9, G=27e9, density=2700.0)
+    assert s.mass_per_length == pytest.approx(0.209385, rel=1e-12)  # MODEL.md's 0.20939
+    assert s.kGA_y == pytest.approx(1744875.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("i", [0, 1])
+def test_rectangle_section_against_table1(i):
+    """Aluminium at 2700 kg/m^3 and 70 GPa gives Table 1's EI_z and J within 0.5 %.
+
+    Table 1's J is 0.35 % above 2700 kg/m^3 x I (it matches 2710 kg/m^3 to its printed digits);
+    J_zz of link 2 is printed with one digit (0.0004e-4 vs 0.000393e-4) and is compared to 2 %.
+    """
+    s = rectangle_section(TABLE1["height"][i], TABLE1["thickness"][i], E=70e9, G=27e9,
+                          density=2700.0)
+    assert s.EI_z == pytest.approx(TABLE1["EI_z"][i], rel=5e-3)
+    rel = (5e-3, 5e-3, 5e-3 if i == 0 else 2e-2)
+    for got, want, tol in zip(s.rotary_inertia, TABLE1["rotary_inertia"][i], rel):
+        assert got == pytest.approx(want, rel=tol)
+
+
+@pytest.mark.parametrize("i", [0, 1])
+def test_table1_rotary_inertia_is_2710_kg_per_m3(i):
+    """At 2710 kg/m^3, J matches every printed digit of Table 1 (within half a unit of the last)."""
+    s = rectangle_section(TABLE1["height"][i], TABLE1["thickness"][i], E=70e9, G=27e9,
+                          density=2710.0)
+    half_unit = ((0.0005e-4, 0.0005e-4, 0.000005e-4), (0.00005e-4, 0.00005e-4, 0.00005e-4))[i]
+    for got, want, tol in zip(s.rotary_inertia, TABLE1["rotary_inertia"][i], half_unit):
+        assert abs(got - want) <= tol
+
+
+def saint_venant_torsion_constant(a, b, terms=200):
+    """Exact torsion constant of an a x b rectangle, a >= b (Timoshenko & Goodier, series)."""
+    s = sum(math.tanh(n * math.pi * a / (2 * b)) / n**5 for n in range(1, 2 * terms, 2))
+    return a * b**3 / 3 * (1 - 192 / math.pi**5 * (b / a) * s)
+
+
+@pytest.mark.parametrize("a, b, rel", [(1.0, 1.0, 2e-3), (2.0, 1.0, 1e-3), (4.0, 1.0, 2e-4),
+                                       (0.04, 0.004, 5e-5), (0.0517, 0.0015, 1e-5)])
+def test_torsion_constant_against_saint_venant(a, b, rel):
+    """Roark's approximation: 0.18 % off for a square, 3e-5 at 10:1, better when thinner."""
+    exact = saint_venant_torsion_constant(a, b)
+    assert rectangle_torsion_constant(a, b) == pytest.approx(exact, rel=rel)
+    assert rectangle_torsion_constant(b, a) == rectangle_torsion_constant(a, b)
+
+
+# ------------------------------------------------------------------------------ loading and defaults
+
+def test_load_from_file_fills_tip_loads_from_next_motor_and_payload(tmp_path):
+    path = tmp_path / "three.toml"
+    path.write_text("""
+name = "three"
+gravity = [0, -9.81, 0]
+payload = { mass = 0.2, inertia = [1e-4, 2e-4, 3e-4] }
+[[joints]]
+[[joints]]
+alpha = 1.5707963267948966
+[[joints]]
+d = 0.05
+[[links]]
+length = 0.5
+motor_mass = 0.495
+motor_inertia = [1e-5, 2e-5, 3e-5]
+modes = { y = 2, z = 2 }
+section = { shape = "rectangle", height = 0.04, thickness = 0.004, E = 70e9, G = 27e9, density = 2700 }
+[[links]]
+length = 0.4
+section = { shape = "rectangle", height = 0.02, thickness = 0.002, E = 70e9, G = 27e9, density = 2700 }
+[[links]]
+length = 0.3
+section = { shape = "rectangle", height = 0.02, thickness = 0.002, E = 70e9, G = 27e9, density = 2700, kappa = 1 }
+""")
+    robot = load_robot(path)
+    assert load_robot(str(path)) == robot
+    assert robot.gravity == (0.0, -9.81, 0.0)
+    assert [link.tip_mass for link in robot.links] == [0.495, 0.0, 0.2]
+    assert [link.tip_inertia for link in robot.links] == [(1e-5, 2e-5, 3e-5), (0.0, 0.0, 0.0),
+                                                          (1e-4, 2e-4, 3e-4)]
+    assert robot.joints[1].alpha == pytest.approx(math.pi / 2, rel=1e-15)
+    assert robot.joints[2].d == 0.05
+    assert robot.links[2].section.kGA_y == pytest.approx(27e9 * 4e-5, rel=1e-12)   # kappa = 1
+    assert robot.links[0].modes == ModeCounts(y=2, z=2)
+
+
+def test_only_documented_defaults_are_filled_in():
+    data = arm()
+    data["joints"][1] = {}
+    data["links"][0] = {"length": 0.5, "section": data["links"][0]["section"]}
+    robot = robot_from_dict(data)
+    link = robot.links[0]
+    assert robot.joints[1] == flexarm.Joint(0.0, 0.0, 0.0)
+    assert (link.theory, link.modes, link.kelvin_voigt, link.air_damping) == (
+        "timoshenko", ModeCounts(), 0.0, 0.0)
+    assert (link.tip_mass, link.tip_inertia) == (0.0, (0.0, 0.0, 0.0))
+    assert link.section.kGA_y == pytest.approx(5 / 6 * 27e9 * 1.6e-4, rel=1e-12)   # kappa 5/6
+    assert robot.links[1].section.kGA_z == pytest.approx(0.8 * 27e9 * 8e-5, rel=1e-12)
+
+
+# ------------------------------------------------------------------------------------ bad input
+
+def _set(path, value):
+    """A mutation of arm(): set (or, with value DELETE, remove) the item at ``path``."""
+    def mutate(data):
+        *parents, last = path
+        for step in parents:
+            data = data[step]
+        if value is DELETE:
+            del data[last]
+        else:
+            data[last] = value
+    return mutate
+
+
+def _rename(path, new):
+    def mutate(data):
+        *parents, old = path
+        for step in parents:
+            data = data[step]
+        data[new] = data.pop(old)
+    return mutate
+
+
+DELETE = object()
+L1, L2 = ("links", 0), ("links", 1)
+S1, S2 = L1 + ("section",), L2 + ("section",)
+
+BAD = [
+    # missing required keys
+    (_set(("name",), DELETE), "name: required key is missing"),
+    (_set(("gravity",), DELETE), "gravity: required key is missing"),
+    (_set(("joints",), DELETE), "joints: required key is missing"),
+    (_set(L1 + ("length",), DELETE), "links[1].length: required key is missing"),
+    (_set(S2 + ("EI_z",), DELETE), "links[2].section.EI_z: required key is missing"),
+    (_set(S1 + ("density",), DELETE), "links[1].section.density: required key is missing"),
+    (_set(S1 + ("shape",), DELETE),
+     "links[1].section.shape: required key is missing (one of 'rectangle', 'properties')"),
+    (_set(("payload",), {"inertia": [0, 0, 0]}), "payload.mass: required key is missing"),
+    # unknown / misspelt keys
+    (_rename(L1 + ("length",), "lenght"),
+     "links[1].lenght: unknown key 'lenght' (did you mean 'length'?)"),
+    (_rename(("gravity",), "gravty"), "gravty: unknown key 'gravty' (did you mean 'gravity'?)"),
+    (_rename(S1 + ("density",), "densty"),
+     "links[1].section.densty: unknown key 'densty' (did you mean 'density'?)"),
+    (_set(L2 + ("colour",), "red"), "links[2].colour: unknown key 'colour' (known: length, theory, "
+     "modes, kelvin_voigt, air_damping, motor_mass, motor_inertia, section)"),
+    (_set(("joints", 1, "theta"), 0.1),
+     "joints[2].theta: unknown key 'theta' (did you mean 'theta0'?)"),
+    (_set(S1 + ("EI_z",), 14.93),
+     "links[1].section.EI_z: 'EI_z' is a key of shape = \"properties\", not of shape = \"rectangle\""),
+    (_set(S2 + ("height",), 0.05),
+     "links[2].section.height: 'height' is a key of shape = \"rectangle\", not of shape = "
+     "\"properties\""),
+    (_set(L1 + ("alpha",), 0.0), "links[1].alpha: joint geometry belongs in the [[joints]] table of "
+     "this link (one [[joints]] table per link, in order), not in [[links]]"),
+    # wrong types
+    (_set(L1 + ("length",), "0.5"), "links[1].length: must be a number, got a string ('0.5')"),
+    (_set(L1 + ("kelvin_voigt",), True),
+     "links[1].kelvin_voigt: must be a number, got a boolean (true)"),
+    (_set(("gravity",), [0.0, -9.81]), "gravity: must be an array of 3 numbers, got an array of 2"),
+    (_set(("gravity",), 9.81), "gravity: must be an array of 3 numbers, got a float (9.81)"),
+    (_set(L1 + ("motor_inertia",), [0.0, "a", 0.0]),
+     "links[1].motor_inertia[2]: must be a number, got a string ('a')"),
+    (_set(S2 + ("rotary_inertia",), [1e-5, 1e-5, 1e-5, 0.0]),
+     "links[2].section.rotary_inertia: must be an array of 3 numbers, got an array of 4"),
+    (_set(("name",), 3), "name: must be a string, got an integer (3)"),
+    (_set(("name",), " "), "name: must not be empty"),
+    (_set(L1 + ("section",), 3), "links[1].section: must be a table, got an integer (3)"),
+    (_set(L1 + ("modes",), 3), "links[1].modes: must be a table, got an integer (3)"),
+    (_set(("links",), "x"), "links: must be an array of tables, got a string ('x')"),
+    (_set(("joints", 1), 0.0), "joints[2]: must be a table, got a float (0.0)"),
+    (_set(("joints", 0, "d"), "x"), "joints[1].d: must be a number, got a string ('x')"),
+    # non-finite numbers
+    (_set(S2 + ("EI_z",), math.inf), "links[2].section.EI_z: must be a finite number, got inf"),
+    (_set(S1 + ("density",), math.nan), "links[1].section.density: must be a finite number, got nan"),
+    (_set(("gravity",), [0.0, 0.0, -math.inf]), "gravity[3]: must be a finite number, got -inf"),
+    # non-positive lengths, stiffnesses, moduli, density, dimensions, mass per length
+    (_set(L1 + ("length",), 0.0), "links[1].length: must be a positive number, got 0.0"),
+    (_set(L2 + ("length",), -0.4), "links[2].length: must be a positive number, got -0.4"),
+    (_set(S2 + ("EI_z",), -3.0), "links[2].section.EI_z: must be a positive number, got -3.0"),
+    (_set(S2 + ("mass_per_length",), 0),
+     "links[2].section.mass_per_length: must be a positive number, got 0.0"),
+    (_set(S2 + ("EA",), -1.0), "links[2].section.EA: must be a positive number, got -1.0"),
+    (_set(S2 + ("GJ",), 0.0), "links[2].section.GJ: must be a positive number, got 0.0"),
+    (_set(S2 + ("shear_area_z",), 0.0),
+     "links[2].section.shear_area_z: must be a positive number, got 0.0"),
+    (_set(S1 + ("E",), 0.0), "links[1].section.E: must be a positive number, got 0.0"),
+    (_set(S2 + ("G",), -27e9), "links[2].section.G: must be a positive number, got -27000000000.0"),
+    (_set(S1 + ("density",), 0), "links[1].section.density: must be a positive number, got 0.0"),
+    (_set(S1 + ("height",), 0.0), "links[1].section.height: must be a positive number, got 0.0"),
+    (_set(S1 + ("thickness",), -0.004),
+     "links[1].section.thickness: must be a positive number, got -0.004"),
+    # negative damping, masses, inertias
+    (_set(L1 + ("kelvin_voigt",), -1.0),
+     "links[1].kelvin_voigt: must be a non-negative number, got -1.0"),
+    (_set(L1 + ("air_damping",), -0.2),
+     "links[1].air_damping: must be a non-negative number, got -0.2"),
+    (_set(L1 + ("motor_mass",), -0.5), "links[1].motor_mass: must be a non-negative number, got -0.5"),
+    (_set(L1 + ("motor_inertia",), [0.0, -1e-5, 0.0]),
+     "links[1].motor_inertia[2]: must be a non-negative number, got -1e-05"),
+    (_set(("payload",), {"mass": -0.1}), "payload.mass: must be a non-negative number, got -0.1"),
+    (_set(("payload",), {"mass": 0.1, "inertia": [0, 0, -1]}),
+     "payload.inertia[3]: must be a non-negative number, got -1.0"),
+    (_set(S2 + ("rotary_inertia",), [-4e-5, 3e-5, 1e-5]),
+     "links[2].section.rotary_inertia[1]: must be a non-negative number, got -4e-05"),
+    # kappa outside (0, 1]
+    (_set(S2 + ("kappa",), 0.0), "links[2].section.kappa: must be in (0, 1], got 0.0"),
+    (_set(S1 + ("kappa",), 1.2), "links[1].section.kappa: must be in (0, 1], got 1.2"),
+    # unknown theory, shape, mode family; bad mode counts
+    (_set(L1 + ("theory",), "timoshenco"), "links[1].theory: must be one of 'timoshenko', "
+     "'euler-bernoulli', got 'timoshenco' (did you mean 'timoshenko'?)"),
+    (_set(S1 + ("shape",), "circle"),
+     "links[1].section.shape: must be one of 'rectangle', 'properties', got 'circle'"),
+    (_set(L1 + ("modes",), {"torsoin": 1}),
+     "links[1].modes.torsoin: unknown mode family 'torsoin' (did you mean 'torsion'?)"),
+    (_set(L1 + ("modes",), {"x": 1}),
+     "links[1].modes.x: unknown mode family 'x' (known: y, z, torsion, axial)"),
+    (_set(L1 + ("modes", "y"), -1), "links[1].modes.y: must be a non-negative integer, got an "
+     "integer (-1)"),
+    (_set(L2 + ("modes", "y"), 2.0), "links[2].modes.y: must be a non-negative integer, got a float "
+     "(2.0)"),
+    (_set(L2 + ("modes", "torsion"), True),
+     "links[2].modes.torsion: must be a non-negative integer, got a boolean (true)"),
+    # counts of joints and links
+    (_set(("joints",), [{}]), "joints: there are 1 [[joints]] tables and 2 [[links]] tables; give "
+     "exactly one joint per link, in the same order"),
+    (lambda d: d.update(links=[], joints=[]), "links: must hold at least one [[links]] table"),
+    # a motor on the last link
+    (_set(L2 + ("motor_mass",), 0.1), "links[2].motor_mass: the last link has no next joint, so no "
+     "motor at its tip; describe a mass at the tip of the arm in [payload]"),
+    (_set(L2 + ("motor_inertia",), [0, 0, 0]), "links[2].motor_inertia: the last link has no next "
+     "joint, so no motor at its tip; describe a mass at the tip of the arm in [payload]"),
+]
+
+
+@pytest.mark.parametrize("mutate, message", BAD, ids=[m for _, m in BAD])
+def test_bad_description_names_source_field_and_rule(mutate, message):
+    data = arm()
+    mutate(data)
+    assert error_of(data) == "arm.toml: " + message
+
+
+def test_the_valid_base_description_loads():
+    robot = robot_from_dict(arm(), "arm.toml")
+    built_in_python = arm()
+    built_in_python["gravity"] = (0.0, 0.0, -9.81)           # tuples are arrays too
+    assert robot_from_dict(built_in_python, "arm.toml") == robot
+    assert [link.tip_mass for link in robot.links] == [0.495, 0.0]
+    assert robot.links[1].section.kGA_y == pytest.approx(0.8 * 27e9 * 7e-5, rel=1e-12)
+
+
+def test_top_level_must_be_a_table():
+    assert error_of([]) == "arm.toml: must be a table, got an array ([])"
+
+
+def test_bad_description_error_is_a_value_error():
+    assert issubclass(RobotDescriptionError, ValueError)
+
+
+# ------------------------------------------------------------------------------- file problems
+
+def test_toml_syntax_error_names_the_file_and_line(tmp_path):
+    path = tmp_path / "broken.toml"
+    path.write_text('name = "x"\ngravity = 0 0\n')
+    with pytest.raises(RobotDescriptionError, match=r"broken\.toml: invalid TOML: .*line 2") as info:
+        load_robot(path)
+    assert str(info.value).startswith(f"{path}: invalid TOML: ")
+
+
+def test_missing_file(tmp_path):
+    path = tmp_path / "nowhere.toml"
+    with pytest.raises(RobotDescriptionError) as info:
+        load_robot(path)
+    assert str(info.value) == f"{path}: file not found"
+
+
+def test_unreadable_path(tmp_path):
+    with pytest.raises(RobotDescriptionError) as info:
+        load_robot(tmp_path)
+    assert str(info.value).startswith(f"{tmp_path}: cannot read the file (")
+
+
+def test_error_in_a_file_names_the_file_and_field(tmp_path):
+    text = DEFAULT_ROBOT_PATH.read_text().replace("EI_z = 14.93", "EI_z = -3.0")
+    path = tmp_path / "paper_arm.toml"
+    path.write_text(text)
+    with pytest.raises(RobotDescriptionError) as info:
+        load_robot(path)
+    assert str(info.value) == f"{path}: links[1].section.EI_z: must be a positive number, got -3.0"
+    assert Path(str(info.value).split(": ")[0]).name == "paper_arm.toml"
+
+
+# ------------------------------------------------------------------------ the mode solver check
+
+def test_every_requested_family_is_asked_of_the_mode_solver(monkeypatch):
+    asked = []
+    solve = flexarm.modes.link_modes
+
+    def spy(link, family, count):
+        asked.append((link.length, family, count))
+        return solve(link, family, count)
+
+    monkeypatch.setattr(flexarm.modes, "link_modes", spy)
+    robot_from_dict(arm())
+    assert asked == [(0.5, "y", 2), (0.5, "z", 1), (0.4, "y", 1), (0.4, "torsion", 1)]
+
+
+def test_mode_count_the_solver_cannot_deliver():
+    data = arm()
+    data["links"][1]["modes"]["torsion"] = flexarm.modes.MAX_MODES + 1
+    message = error_of(data)
+    assert message.startswith("arm.toml: links[2].modes.torsion: ")
+    with pytest.raises(flexarm.modes.ModeError) as solver:
+        flexarm.modes.link_modes(robot_from_dict(arm()).links[1], "torsion",
+                                 flexarm.modes.MAX_MODES + 1)
+    assert message == "arm.toml: links[2].modes.torsion: " + str(solver.value)
+
+
+# ---------------------------------------------------------------------------------- documentation
+
+def test_the_documented_example_loads(tmp_path):
+    doc = (Path(__file__).parents[1] / "docs" / "robot-format.md").read_text()
+    example = doc.split("```toml\n")[1].split("```")[0]
+    path = tmp_path / "three-link.toml"
+    path.write_text(example)
+    robot = load_robot(path)
+    assert robot.n_links == 3
+    assert [link.tip_mass for link in robot.links] == [0.8, 0.495, 0.2]
+    assert robot.links[0].modes == ModeCounts(y=2, z=2, torsion=1)
+    assert robot.links[2].theory == "euler-bernoulli"
+    # the square section of link 1: I_y = I_z, J = 0.1408 h^4 (Roark, c = 0.140833)
+    s = robot.links[0].section
+    assert s.EI_y == s.EI_z
+    assert s.GJ == pytest.approx(27e9 * 0.1408333333 * 0.04**4, rel=1e-9)
