@@ -1,0 +1,237 @@
+"""Modal integrals of one link: the numerical half of the "modes" stage.
+
+In: a :class:`~flexarm.robot.Link`. Out: a frozen :class:`LinkIntegrals` holding the link's modes
+(:func:`flexarm.modes.all_link_modes`) and the constant integrals C1..C6 (eqs. 27-30, 36-37),
+the stiffness K (eq. 38) and the damping D (eq. 41) that the derivation multiplies with the mode
+amplitudes delta_ij.  Notation (shared/MODEL.md): rho = mass_per_length, M = tip_mass,
+J = diag(rotary_inertia), J_tip = diag(tip_inertia), l = length; mode k of the link has the
+displacement r_k = phi_k(eta) e_{c_k} (c_k = ``components[k]``) and the rotation
+theta_k = s_k R_k(eta) e_{d_k} (d_k = ``rotation_components[k]``, s_k = ``rotation_signs[k]``,
+R_k = :meth:`Mode.rotation`).  Integrals over eta in [0, l] use one Gauss-Legendre rule whose size
+follows the largest wave number of the modes (converged to round-off; see :func:`quadrature_points`);
+C3 and C5 are closed forms.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import roots_legendre
+
+from .modes import Mode, all_link_modes
+from .robot import FAMILIES, Link
+
+COMPONENT = {"axial": 0, "y": 1, "z": 2, "torsion": -1}
+"""Displacement component (0 = x, 1 = y, 2 = z, -1 = none) of each family."""
+ROTATION_COMPONENT = {"torsion": 0, "z": 1, "y": 2, "axial": -1}
+"""Rotation component (0 = tx, 1 = ty, 2 = tz, -1 = none) of each family."""
+ROTATION_SIGN = {"y": 1.0, "z": -1.0, "torsion": 1.0, "axial": 1.0}
+"""Sign of the rotation component: ty = -Psi for family z (MODEL.md), +1 otherwise."""
+
+
+@dataclass(frozen=True)
+class LinkIntegrals:
+    """Modal integrals of one link (m = number of modes; arrays are read-only).
+
+    Attributes
+    ----------
+    modes : tuple of Mode, length m
+        All modes of the link in coordinate order (``all_link_modes``).
+    components : tuple of int, length m
+        Displacement component of each mode: 0 = x (axial), 1 = y, 2 = z, -1 = none (torsion).
+    rotation_components : tuple of int, length m
+        0 = tx (torsion), 1 = ty (family z), 2 = tz (family y), -1 = none (axial).
+    rotation_signs : tuple of float, length m
+        +1 except family z: -1 (ty = -Psi).
+    tip_rotation : ndarray, shape (m,)
+        Signed rotation component at the tip, s_k R_k(l): y: Psi(l), z: -Psi(l), torsion: 1, axial: 0
+        (enters M_ij of eq. 8).
+    C1 : ndarray, shape (m, m)
+        ``C1[k, j] = ½∫rho phi_k phi_j + ½ M phi_k(l) phi_j(l)``: the single non-zero entry, at row
+        components[k] and column components[j], of the 4x4 ``C1_ikj = ½∫rho r_ik r_ij^T
+        + ½ M r_ik(l) r_ij(l)^T`` (eq. 27); 0 when either mode is torsion.
+    C2 : ndarray, shape (m, 2)
+        Rows 0 and 3, column components[j], of ``C2_ij = ½∫rho eta_hat r_ij^T + ½ M l_hat r_ij(l)^T``
+        (eq. 28): ``[½∫rho eta phi_j + ½ M l phi_j(l), ½∫rho phi_j + ½ M phi_j(l)]``.
+    C3 : ndarray, shape (3,)
+        Entries (0, 0), (0, 3) = (3, 0), (3, 3) of ``C3 = ½∫rho eta_hat eta_hat^T + ½ M l_hat l_hat^T``
+        (eq. 29): ``[½ rho l³/3 + ½ M l², ½ rho l²/2 + ½ M l, ½ rho l + ½ M]``.
+    C4 : ndarray, shape (m, m)
+        ``½∫theta_k^T J theta_j + ½ theta_k(l)^T J_tip theta_j(l)`` (eq. 30, J diagonal), signs
+        included; non-zero only when the rotation components agree.
+    C5 : ndarray, shape (2,)
+        Entries 0 and 3 of ``C5 = M l_hat + ∫rho eta_hat`` (eq. 36): ``[M l + rho l²/2, M + rho l]``.
+    C6 : ndarray, shape (m,)
+        ``C6_k = M phi_k(l) + ∫rho phi_k`` (eq. 37), the entry at row components[k].
+    K : ndarray, shape (m, m)
+        Stiffness (eq. 38): y: ``∫EI_z Psi'Psi' + kGA_y (W' - Psi)(W' - Psi)``; z: EI_y, kGA_z;
+        Euler-Bernoulli: ``∫EI W''W''``; torsion ``∫GJ Phi'Phi'``; axial ``∫EA U'U'``; zero between
+        families.
+    D : ndarray, shape (m, m)
+        Damping (eq. 41): ``(Kv/E) K + gamma ∫(y_j y_k + z_j z_k)``.
+    """
+
+    modes: tuple[Mode, ...]
+    components: tuple[int, ...]
+    rotation_components: tuple[int, ...]
+    rotation_signs: tuple[float, ...]
+    tip_rotation: np.ndarray
+    C1: np.ndarray
+    C2: np.ndarray
+    C3: np.ndarray
+    C4: np.ndarray
+    C5: np.ndarray
+    C6: np.ndarray
+    K: np.ndarray
+    D: np.ndarray
+
+
+def quadrature_points(link, modes) -> int:
+    """Gauss-Legendre points that integrate products of two of the link's modes to round-off.
+
+    A product of two shapes has wave numbers (or decay rates) up to 2 kappa, kappa the largest
+    :attr:`Mode.wavenumber`; an n-point rule is exact to polynomial degree 2n - 1, and
+    exp(2 i kappa eta) on [0, l] is resolved to round-off by a degree of about kappa l + 40
+    (the tests show that doubling n changes no integral beyond 1e-13 relative).
+    """
+    kappa = max((m.wavenumber for m in modes), default=0.0)
+    return 48 + math.ceil(kappa * link.length)
+
+
+def link_integrals(link: Link, n_points: int | None = None) -> LinkIntegrals:
+    """Modes (:func:`~flexarm.modes.all_link_modes`) and modal integrals of one link.
+
+    Parameters
+    ----------
+    link : Link
+    n_points : int, optional
+        Gauss-Legendre points; default :func:`quadrature_points` (pass more to check convergence).
+
+    Returns
+    -------
+    LinkIntegrals
+    """
+    return modal_integrals(link, all_link_modes(link), n_points)
+
+
+def modal_integrals(link: Link, modes, n_points: int | None = None) -> LinkIntegrals:
+    """Modal integrals of given modes of a link (:func:`link_integrals` without the mode solve).
+
+    Parameters
+    ----------
+    link : Link
+    modes : tuple of Mode
+        The link's modes in coordinate order.
+    n_points : int, optional
+        Gauss-Legendre points; default :func:`quadrature_points`.
+
+    Returns
+    -------
+    LinkIntegrals
+    """
+    modes = tuple(modes)
+    eta, weight = _gauss(link.length, n_points or quadrature_points(link, modes))
+    f = _Fields(link, modes, eta)
+    rho, M, l = link.section.mass_per_length, link.tip_mass, link.length
+    K = _stiffness(link, modes, f, weight)
+    return LinkIntegrals(
+        modes=modes,
+        components=tuple(COMPONENT[m.family] for m in modes),
+        rotation_components=tuple(ROTATION_COMPONENT[m.family] for m in modes),
+        rotation_signs=tuple(ROTATION_SIGN[m.family] for m in modes),
+        tip_rotation=_frozen(f.theta_tip.sum(axis=0)),
+        C1=_frozen(0.5 * (rho * _gram(f.phi, f.phi, weight) + M * np.outer(f.phi_tip, f.phi_tip))),
+        C2=_frozen(0.5 * np.column_stack([rho * f.phi @ (weight * eta) + M * l * f.phi_tip,
+                                          rho * f.phi @ weight + M * f.phi_tip])),
+        C3=_frozen(np.array([0.5 * rho * l ** 3 / 3 + 0.5 * M * l ** 2,
+                             0.25 * rho * l ** 2 + 0.5 * M * l, 0.5 * rho * l + 0.5 * M])),
+        C4=_frozen(_rotary(link, f, weight)),
+        C5=_frozen(np.array([M * l + 0.5 * rho * l ** 2, M + rho * l])),
+        C6=_frozen(rho * f.phi @ weight + M * f.phi_tip),
+        K=_frozen(K),
+        D=_frozen(_retardation(link) * K + link.air_damping * _lateral(modes, f, weight)))
+
+
+class _Fields:
+    """Shapes of all modes at the quadrature nodes and at the tip (rows: modes)."""
+
+    def __init__(self, link, modes, eta):
+        tip = np.array([link.length])
+        at = lambda name, x: np.array([getattr(m, name)(x) for m in modes]).reshape(len(modes), x.size)
+        self.phi, self.phi_d = at("displacement", eta), at("displacement_d", eta)
+        self.R, self.R_d = at("rotation", eta), at("rotation_d", eta)
+        self.phi_tip = at("displacement", tip)[:, 0]
+        R_tip = at("rotation", tip)[:, 0]
+        signs = np.array([ROTATION_SIGN[m.family] for m in modes])
+        axes = np.array([ROTATION_COMPONENT[m.family] for m in modes])
+        # signed rotation per component: theta[c, k, :] = s_k R_k on axis c, zero elsewhere
+        on_axis = (axes[None, :] == np.arange(3)[:, None]).astype(float)
+        self.theta = on_axis[:, :, None] * (signs[:, None] * self.R)[None]
+        self.theta_tip = on_axis * (signs * R_tip)[None]
+
+
+def _gauss(length, n):
+    """Gauss-Legendre nodes and weights on [0, length]; shapes (n,), (n,)."""
+    x, w = roots_legendre(n)
+    return 0.5 * length * (x + 1.0), 0.5 * length * w
+
+
+def _gram(u, v, weight):
+    """∫u_k v_j d eta for rows u_k, v_j sampled at the nodes; shape (m, m)."""
+    return (u * weight) @ v.T
+
+
+def _rotary(link, f, weight):
+    """C4: ½ sum_c (J_c ∫theta_c theta_c^T + J_tip,c theta_c(l) theta_c(l)^T)."""
+    J, J_tip = link.section.rotary_inertia, link.tip_inertia
+    return 0.5 * sum(J[c] * _gram(f.theta[c], f.theta[c], weight)
+                     + J_tip[c] * np.outer(f.theta_tip[c], f.theta_tip[c]) for c in range(3))
+
+
+def _stiffness(link, modes, f, weight):
+    """K of eq. 38 family by family (MODEL.md's table); zero between families."""
+    m = len(modes)
+    K = np.zeros((m, m))
+    for family in FAMILIES:
+        idx = np.array([k for k, mode in enumerate(modes) if mode.family == family], dtype=int)
+        if idx.size:
+            K[np.ix_(idx, idx)] = _family_stiffness(link, family, f, idx, weight)
+    return K
+
+
+def _family_stiffness(link, family, f, idx, weight):
+    s = link.section
+    if family == "axial":
+        return s.EA * _gram(f.phi_d[idx], f.phi_d[idx], weight)
+    if family == "torsion":
+        return s.GJ * _gram(f.R_d[idx], f.R_d[idx], weight)
+    EI, kGA = (s.EI_z, s.kGA_y) if family == "y" else (s.EI_y, s.kGA_z)
+    K = EI * _gram(f.R_d[idx], f.R_d[idx], weight)
+    if link.theory == "timoshenko":
+        shear = f.phi_d[idx] - f.R[idx]
+        K = K + kGA * _gram(shear, shear, weight)
+    return K
+
+
+def _retardation(link):
+    """Kv/E of the Kelvin-Voigt material (0 when Kv = 0)."""
+    if link.kelvin_voigt == 0.0:
+        return 0.0
+    if not link.section.E > 0.0:
+        raise ValueError(f"link.section.E must be > 0 when link.kelvin_voigt is non-zero, "
+                         f"got {link.section.E!r}")
+    return link.kelvin_voigt / link.section.E
+
+
+def _lateral(modes, f, weight):
+    """∫(y_j y_k + z_j z_k): the Gram matrix of the displacements on equal lateral components."""
+    comp = np.array([COMPONENT[m.family] for m in modes])
+    same = (comp[:, None] == comp[None, :]) & np.isin(comp, (1, 2))[:, None]
+    return np.where(same, _gram(f.phi, f.phi, weight), 0.0)
+
+
+def _frozen(a):
+    a = np.asarray(a, dtype=float)
+    a.setflags(write=False)
+    return a
