@@ -1,0 +1,125 @@
+"""build()/load()/gen-arm end to end: caching by content hash, runtime parameters, standalone C."""
+from __future__ import annotations
+
+import json
+import multiprocessing
+import shutil
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import flexarm
+from flexarm.arms import default_arm
+from flexarm.cli import main as gen_arm
+
+pytestmark = pytest.mark.compiles
+
+SMALL = default_arm(2, 1)
+
+
+def _run_python(code: str) -> dict:
+    """Run code in a fresh interpreter; it prints one JSON line."""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+BUILD_AND_REPORT = """
+import json, sys, numpy as np, flexarm
+from flexarm.arms import default_arm
+model = flexarm.build(default_arm(2, 1), build_dir={root!r})
+print(json.dumps({{"compiled": model.info.compiled, "sympy": "sympy" in sys.modules,
+                  "accel": model.accel(np.full(model.ndof, 0.01), np.zeros(model.ndof), [0.1, 0.0]).tolist(),
+                  "directory": str(model.info.directory)}}))
+"""
+
+
+@pytest.fixture(scope="module")
+def first_build(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cache")
+    return root, _run_python(BUILD_AND_REPORT.format(root=str(root)))
+
+
+def test_second_build_runs_neither_sympy_nor_the_compiler(first_build):
+    root, first = first_build
+    assert first["compiled"] and first["sympy"]
+    second = _run_python(BUILD_AND_REPORT.format(root=str(root)))
+    assert second == {**first, "compiled": False, "sympy": False}
+
+
+def test_corrupted_cached_module_is_rebuilt(first_build, tmp_path):
+    root, first = first_build
+    copy = tmp_path / "cache"
+    shutil.copytree(root, copy)
+    module = next((copy / first["directory"].rsplit("/", 1)[1]).glob("_flexarm_*.so"))
+    module.write_bytes(module.read_bytes()[:1000])
+    rebuilt = _run_python(BUILD_AND_REPORT.format(root=str(copy)))
+    assert rebuilt["compiled"] and rebuilt["accel"] == first["accel"]
+
+
+def test_changing_a_physical_parameter_does_not_recompile(built_model, tmp_path):
+    model = built_model(SMALL)
+    heavier = replace(SMALL, links=(replace(SMALL.links[0], tip_mass=0.8, length=0.45), SMALL.links[1]))
+    rebuilt = flexarm.build(heavier, build_dir=model.info.directory.parent)
+    assert not rebuilt.info.compiled and rebuilt.info.directory == model.info.directory
+    swapped = model.with_parameters(heavier)
+    x = np.full(model.ndof, 0.01)
+    np.testing.assert_array_equal(swapped.mass_matrix(x), rebuilt.mass_matrix(x))
+    assert not np.allclose(swapped.mass_matrix(x), model.mass_matrix(x))
+
+
+def test_with_parameters_rejects_another_structure(built_model):
+    model = built_model(SMALL)
+    with pytest.raises(ValueError, match="does not have the structure of this model"):
+        model.with_parameters(default_arm(2, 2))
+
+
+def _build_in(root: str):
+    model = flexarm.build(SMALL, build_dir=root)
+    return model.info.compiled, model.accel(np.full(model.ndof, 0.01), np.zeros(model.ndof), [0.1, 0.0]).tolist()
+
+
+def test_two_processes_building_the_same_model_both_get_it(tmp_path):
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        results = pool.map(_build_in, [str(tmp_path)] * 2)
+    assert sorted(compiled for compiled, _ in results) == [False, True]
+    assert results[0][1] == results[1][1]
+
+
+def test_load_reads_a_build_directory_without_the_robot(built_model):
+    model = built_model(SMALL)
+    loaded = flexarm.load(model.info.directory)
+    x = np.full(model.ndof, 0.02)
+    np.testing.assert_array_equal(loaded.mass_matrix(x), model.mass_matrix(x))
+    assert loaded.coordinates == model.coordinates and loaded.info.op_count == model.info.op_count
+    with pytest.raises(FileNotFoundError, match="not a flexarm build directory"):
+        flexarm.load(model.info.directory.parent)
+
+
+def test_gen_arm_summary_and_standalone_c(tmp_path, capsys):
+    assert gen_arm(["--links", "2", "--modes", "1", "--out", str(tmp_path / "b"), "--emit-c",
+                    str(tmp_path / "c"), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "dof          4: q1, d1_1, q2, d2_1" in printed and "operations   " in printed
+    main = tmp_path / "c" / "main.c"
+    main.write_text('#include <stdio.h>\n#include "fa_arm_2link_1y.h"\n#include "fa_arm_2link_1y_parameters.h"\n'
+                    "int main(void) { double x[4] = {0.1, 0.001, 0.2, 0.0}, xd[4] = {0}, tau[2] = {0.1, 0}, a[4];\n"
+                    "  int s = fa_arm_2link_1y_accel(x, xd, tau, fa_arm_2link_1y_PARAMETERS, a);\n"
+                    '  printf("%d %.17g %.17g %.17g %.17g\\n", s, a[0], a[1], a[2], a[3]); return 0; }\n')
+    sources = sorted(str(p) for p in (tmp_path / "c").glob("*.c"))
+    subprocess.run(["cc", "-O2", "-std=c99", *sources, "-lm", "-o", str(tmp_path / "demo")], check=True)
+    status, *values = subprocess.run([str(tmp_path / "demo")], capture_output=True, text=True,
+                                     check=True).stdout.split()
+    model = flexarm.build(SMALL, build_dir=tmp_path / "b")
+    assert status == "0"
+    np.testing.assert_allclose([float(v) for v in values],
+                               model.accel([0.1, 0.001, 0.2, 0.0], np.zeros(4), [0.1, 0.0]), rtol=1e-12)
+
+
+def test_gen_arm_reports_a_bad_robot_file(tmp_path, capsys):
+    bad = tmp_path / "arm.toml"
+    bad.write_text('name = "x"\ngravity = [0, 0, -9.81]\n[[joints]]\n[[links]]\nlenght = 0.5\n')
+    assert gen_arm(["--robot", str(bad), "--out", str(tmp_path)]) == 2
+    assert "arm.toml: links[1].lenght: unknown key 'lenght' (did you mean 'length'?)" in capsys.readouterr().err
