@@ -431,7 +431,7 @@ def test_mode_count_the_solver_cannot_deliver():
 # ---------------------------------------------------------------------------------- documentation
 
 def test_the_documented_example_loads(tmp_path):
-    doc = (Path(__file__).parents[1] / "docs" / "robot-format.md").read_text()
+    doc = (Path(__file__).parents[1] / "README.md").read_text().split("## Describing a robot")[1]
     example = doc.split("```toml\n")[1].split("```")[0]
     path = tmp_path / "three-link.toml"
     path.write_text(example)

@@ -4,7 +4,7 @@ A robot is an immutable value (frozen dataclasses) read from a TOML file or buil
 Everything later (modes, derivation, parameters) starts from a :class:`Robot`.
 The conventions are those of ``shared/MODEL.md``: joint i is revolute about z_i, with the joint
 transform ``A_i = RotX(alpha_i) TransZ(d_i) RotZ(theta0_i + q_i)``; link i spans eta = 0..l_i on x_i.
-In: a TOML file (``docs/robot-format.md``) or the dict :mod:`tomllib` makes of it. Out: a
+In: a TOML file (the README, "Describing a robot") or the dict :mod:`tomllib` makes of it. Out: a
 :class:`Robot`, or a :class:`RobotDescriptionError` naming the file, the field and the rule broken
 (the checked reading of single values lives in :mod:`flexarm.robot_toml`).
 """
@@ -103,7 +103,7 @@ class Robot:
 
 
 # ---------------------------------------------------------------------------------------------
-# The TOML format (docs/robot-format.md). Link and joint numbers in messages count from 1.
+# The TOML format (README, "Describing a robot"). Link and joint numbers in messages count from 1.
 
 DEFAULT_ROBOT_PATH = resources.files(__package__) / "data" / "paper_arm.toml"
 """The packaged description of the paper's two-link arm (a Traversable; a Path when not zipped)."""
@@ -128,7 +128,7 @@ _NO_TIP_LOAD = (0.0, (0.0, 0.0, 0.0))
 
 
 def load_robot(path: str | os.PathLike | Traversable) -> Robot:
-    """Read and check a robot description file (TOML, format of ``docs/robot-format.md``).
+    """Read and check a robot description file (TOML, format of the README, "Describing a robot").
 
     Raises
     ------
