@@ -77,7 +77,8 @@ class Model:
         p = parameter_values(robot, structure) if parameters is None else parameters
         self._p = np.ascontiguousarray(p, dtype=float)
         self._p_ptr = ffi.from_buffer("double[]", self._p)
-        self._packed = np.zeros(self.ndof * (self.ndof + 1) // 2)
+        self._accel = self._c("accel")
+        self._accel_shapes = ((self.ndof,), (self.ndof,), (self.n_links,))
 
     def _mode_per_coordinate(self):
         for link in self.structure.links:
@@ -88,7 +89,7 @@ class Model:
         return getattr(self._lib, self._prefix + name)
 
     def _ptr(self, array: np.ndarray):
-        return self._ffi.from_buffer("double[]", array)
+        return self._ffi.from_buffer("double *", array)
 
     @property
     def parameters(self) -> np.ndarray:
@@ -116,15 +117,20 @@ class Model:
 
     def accel(self, x, xd, tau) -> np.ndarray:
         """Accelerations solving I(x) xdd = Re(x, xd, tau), shape (ndof,)."""
-        x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
-        tau = _as_vector(tau, self.n_links, "tau")
+        x = np.ascontiguousarray(x, dtype=float)    # inlined checks: this is the per-call hot path
+        xd = np.ascontiguousarray(xd, dtype=float)
+        tau = np.ascontiguousarray(tau, dtype=float)
+        if (x.shape, xd.shape, tau.shape) != self._accel_shapes:
+            _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd"), _as_vector(tau, self.n_links, "tau")
         out = np.empty(self.ndof)
         self.accel_into(x, xd, tau, out)
         return out
 
     def accel_into(self, x: np.ndarray, xd: np.ndarray, tau: np.ndarray, out: np.ndarray) -> None:
         """Fast path of :meth:`accel`: contiguous float64 arrays of the right sizes, no checks."""
-        status = self._c("accel")(self._ptr(x), self._ptr(xd), self._ptr(tau), self._p_ptr, self._ptr(out))
+        pointer = self._ffi.from_buffer
+        status = self._accel(pointer("double *", x), pointer("double *", xd), pointer("double *", tau),
+                             self._p_ptr, pointer("double *", out))
         if status:
             raise ModelEvaluationError(self._not_positive_definite(status, x))
 
