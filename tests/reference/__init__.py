@@ -1,0 +1,130 @@
+"""Independent references for the dynamics, and the helpers their tests share.
+
+Two references, both written without the generator: :mod:`reference.rigid_pinocchio` (the rigid
+limit through Pinocchio's CRBA and RNEA) and :mod:`reference.lagrange` (a brute-force Lagrange
+derivation for small flexible robots, with a quadrature check of its energies). The helpers below
+make states and robot variants for the tests that compare the generated model with them.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from scipy.linalg import block_diag, eigh
+
+from flexarm import Joint, Robot
+from flexarm.modal_integrals import link_integrals
+
+
+def link_alone(robot, i):
+    """Link ``i`` (0-based) as a one-link robot: same link and tip mass, plain joint, no gravity.
+
+    Parameters
+    ----------
+    robot : flexarm.Robot
+    i : int
+
+    Returns
+    -------
+    flexarm.Robot
+    """
+    return Robot(name=f"{robot.name}_link{i + 1}_alone", joints=(Joint(),), links=(robot.links[i],))
+
+
+def undamped(robot):
+    """The same robot with ``kelvin_voigt = air_damping = 0`` on every link."""
+    links = tuple(replace(link, kelvin_voigt=0.0, air_damping=0.0) for link in robot.links)
+    return replace(robot, links=links)
+
+
+def random_state(robot, rng, deflection=0.02, rate=0.5):
+    """A random state: joint angles in (-pi, pi), deflections and rates of the given sizes.
+
+    Parameters
+    ----------
+    robot : flexarm.Robot
+    rng : numpy.random.Generator
+    deflection, rate : float
+        Half-widths of the uniform deflections (m or rad) and of all velocities.
+
+    Returns
+    -------
+    x, xd : ndarray, shape (ndof,)
+    """
+    ndof = sum(1 + link.modes.total for link in robot.links)
+    x = rng.uniform(-deflection, deflection, ndof)
+    x[joint_indices(robot)] = rng.uniform(-np.pi, np.pi, robot.n_links)
+    return x, rng.uniform(-rate, rate, ndof)
+
+
+def joint_indices(robot):
+    """Index in x of q1..qn (MODEL.md order).
+
+    Returns
+    -------
+    ndarray of int, shape (n_links,)
+    """
+    return np.cumsum([0] + [1 + link.modes.total for link in robot.links[:-1]])
+
+
+def dissipation_matrix(robot):
+    """The dissipation matrix ``D`` of the whole x (zero on the joint rows), from the link integrals.
+
+    Returns
+    -------
+    ndarray, shape (ndof, ndof)
+    """
+    blocks = []
+    for link in robot.links:
+        blocks += [np.zeros((1, 1)), link_integrals(link).D]
+    return block_diag(*blocks)
+
+
+def relative_error(value, reference):
+    """``|value - reference| / |reference|`` in the Frobenius or 2-norm."""
+    return np.linalg.norm(np.asarray(value) - reference) / np.linalg.norm(reference)
+
+
+def mass_scaling(inertia):
+    """``1 / sqrt(diag I)``: the factors that take a matrix or force to mass-normalised coordinates.
+
+    A comparison relative to the norm is dominated by the largest entries (a tip-normalised higher
+    mode can have a modal mass 1e4 times a joint's); after scaling ``I_ab -> s_a I_ab s_b`` and
+    ``Re_a -> s_a Re_a`` every coordinate counts alike.
+
+    Parameters
+    ----------
+    inertia : ndarray, shape (ndof, ndof)
+
+    Returns
+    -------
+    ndarray, shape (ndof,)
+    """
+    return 1.0 / np.sqrt(np.diag(inertia))
+
+
+def modal_frequencies(mass_matrix, rhs, ndof):
+    """Frequencies [rad/s] of the deflections of a one-link robot with its joint locked, ascending.
+
+    ``M`` is the deflection block of ``I(0)``; column j of ``K`` is ``-Re`` at a unit deflection j
+    (xd = 0, tau = 0, no gravity), so that ``K delta = -Re``; the frequencies are the square roots
+    of the generalised eigenvalues of (K, M).
+
+    Parameters
+    ----------
+    mass_matrix, rhs : callable
+        ``I(x)`` and ``Re(x, xd, tau)`` of a model or reference.
+    ndof : int
+
+    Returns
+    -------
+    ndarray, shape (ndof - 1,)
+    """
+    M = mass_matrix(np.zeros(ndof))[1:, 1:]
+    K = np.column_stack([-rhs(np.eye(ndof)[j], np.zeros(ndof), np.zeros(1))[1:] for j in range(1, ndof)])
+    return np.sqrt(eigh(K, M, eigvals_only=True))
+
+
+ONE_LINK = {"flexible_1link": ("flexible_1link", 0), "paper_link1": ("paper_arm", 0),
+            "paper_link2": ("paper_arm", 1)}
+"""One-link cases of the modal tests: name -> (sample robot fixture, 0-based link)."""

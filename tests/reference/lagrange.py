@@ -1,0 +1,778 @@
+"""Brute-force Lagrange reference for small flexible robots, and a quadrature check of its energies.
+
+A test reference, written without the generator and without the paper's recursion (Steps 1-7). In:
+a :class:`flexarm.Robot` with one or two links and a few modes, and the
+:class:`flexarm.modal_integrals.LinkIntegrals` of its links. Out: a :class:`LagrangeReference` whose
+numeric callables give ``I(x)``, ``Re(x, xd, tau)`` (MODEL.md eqs. 46-48) and the energies.
+
+Derivation. The chain of MODEL.md is written out: ``T_1 = A_1``, ``T_i = T_{i-1} E_{i-1} A_i`` with
+``E_i = H_i + sum_j delta_ij M_ij`` (eq. 8, tip values), and a point of link i is
+``p = T_i r_i``, ``r_i = eta_hat + sum_j delta_ij r_ij``. With ``T_dot_i = sum_a dT_i/dx_a xd_a``, the
+kinetic energy ``½ ∫ rho |p_dot|² + ½ M |p_dot(l)|² + ½ ∫ theta_dot^T J theta_dot
++ ½ theta_dot(l)^T J_tip theta_dot(l)`` expands, since ``p_dot = T_dot r + T r_dot`` and
+``|v|² = Tr(v v^T)``, into::
+
+    T_kin = sum_i Tr(T_dot_i B5_i T_dot_i^T) + 2 Tr(T_dot_i B4_i T_i^T)
+                  + Tr(T_i (sum_jk delta_dot_ij delta_dot_ik C1_ijk) T_i^T)
+                  + sum_jk delta_dot_ij delta_dot_ik C4_ijk
+
+with ``B5_i = ½ ∫ rho r r^T + ½ M r(l) r(l)^T = C3 + sum_j delta_j (C2_j + C2_j^T)
++ sum_jk delta_j delta_k C1_jk`` and ``B4_i = ½ ∫ rho r r_dot^T + ½ M r(l) r_dot(l)^T
+= sum_j delta_dot_j C2_j + sum_jk delta_k delta_dot_j C1_kj``. The potential is
+``V = -g^T sum_i T_i (C5_i + sum_k delta_ik C6_ik) + ½ sum_i delta_i^T K_i delta_i`` (g a 4-vector
+with last entry 0), the dissipation ``D = ½ sum_i delta_dot_i^T D_i delta_dot_i``. Lagrange's equations
+give ``I = d²T_kin / dxd dxd`` and ``Re = tau - [d/dt dT_kin/dxd - dT_kin/dx]_(xdd = 0) - dV/dx
+- dD/dxd`` (tau on the joint rows only). The integral values are numbers from the start: every
+quantity is a polynomial in ``cos q_i, sin q_i, delta, xd`` with float coefficients (SymPy's sparse
+polynomial ring, see :class:`Variables`), which keeps the derivation to seconds for the small robots
+it is meant for; :class:`NumericPolynomials` evaluates the results term by term, at real states or
+at complex ones (complex-step derivatives).
+
+The quadrature functions evaluate the same energies of a one-link robot straight from the mode
+shapes (:class:`flexarm.modes.Mode`), by Gauss-Legendre quadrature over eta, which checks where the
+integrals sit in the 4x4 matrices.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from sympy.polys.domains import RR
+from sympy.polys.rings import ring as polys_ring
+
+from flexarm.modal_integrals import link_integrals
+
+FAMILY_AXES = {
+    "y": (1, 2, 1.0),
+    "z": (2, 1, -1.0),
+    "torsion": (None, 0, 1.0),
+    "axial": (0, None, 1.0),
+}
+"""MODEL.md's table of families: the component of r_ij (0 = x, 1 = y, 2 = z) the displacement
+occupies, the component of theta_ij (0 = tx, 1 = ty, 2 = tz) the rotation occupies, and its sign."""
+
+
+# --- mode shapes in 3-vectors --------------------------------------------------------------------
+
+def mode_vectors(mode, eta):
+    """Displacement ``r_ij`` and rotation ``theta_ij`` of one mode as 3-vectors (MODEL.md's table).
+
+    Parameters
+    ----------
+    mode : flexarm.modes.Mode
+    eta : ndarray, shape (N,)
+
+    Returns
+    -------
+    r, theta : ndarray, shape (3, N)
+    """
+    eta = np.atleast_1d(np.asarray(eta, dtype=float))
+    r, theta = np.zeros((3, eta.size)), np.zeros((3, eta.size))
+    displacement_axis, rotation_axis, sign = FAMILY_AXES[mode.family]
+    if displacement_axis is not None:
+        r[displacement_axis] = mode.displacement(eta)
+    if rotation_axis is not None:
+        theta[rotation_axis] = sign * mode.rotation(eta)
+    return r, theta
+
+
+def mode_matrix(mode, length):
+    """``M_ij`` of eq. 8: the mode's displacement and rotation at the tip, in a 4x4 matrix.
+
+    Parameters
+    ----------
+    mode : flexarm.modes.Mode
+    length : float
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+    """
+    r, theta = (v[:, 0] for v in mode_vectors(mode, [length]))
+    tx, ty, tz = theta
+    return np.array([[0.0, -tz, ty, r[0]], [tz, 0.0, -tx, r[1]], [-ty, tx, 0.0, r[2]], [0.0] * 4])
+
+
+# --- the integrals as 4x4 matrices (placement of LinkIntegrals' docstring) ----------------------
+
+def c1_matrices(integrals):
+    """4x4 ``C1_kj`` of eq. 27: ``C1[k, j]`` at (components[k], components[j]).
+
+    Returns
+    -------
+    ndarray, shape (m, m, 4, 4)
+    """
+    m = len(integrals.modes)
+    out = np.zeros((m, m, 4, 4))
+    for k, j in itertools.product(range(m), repeat=2):
+        ck, cj = integrals.components[k], integrals.components[j]
+        if ck >= 0 and cj >= 0:
+            out[k, j, ck, cj] = integrals.C1[k, j]
+    return out
+
+
+def c2_matrices(integrals):
+    """4x4 ``C2_j`` of eq. 28: ``C2[j]`` at rows 0 and 3 of column components[j].
+
+    Returns
+    -------
+    ndarray, shape (m, 4, 4)
+    """
+    out = np.zeros((len(integrals.modes), 4, 4))
+    for j, column in enumerate(integrals.components):
+        if column >= 0:
+            out[j, [0, 3], column] = integrals.C2[j]
+    return out
+
+
+def c3_matrix(integrals):
+    """4x4 ``C3`` of eq. 29 from its entries (0, 0), (0, 3) = (3, 0), (3, 3).
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+    """
+    out = np.zeros((4, 4))
+    out[0, 0], out[3, 3] = integrals.C3[0], integrals.C3[2]
+    out[0, 3] = out[3, 0] = integrals.C3[1]
+    return out
+
+
+def c5_vector(integrals):
+    """4-vector ``C5`` of eq. 36 (entries 0 and 3).
+
+    Returns
+    -------
+    ndarray, shape (4,)
+    """
+    return np.array([integrals.C5[0], 0.0, 0.0, integrals.C5[1]])
+
+
+def c6_vectors(integrals):
+    """4-vectors ``C6_k`` of eq. 37: ``C6[k]`` at row components[k].
+
+    Returns
+    -------
+    ndarray, shape (m, 4)
+    """
+    out = np.zeros((len(integrals.modes), 4))
+    for k, row in enumerate(integrals.components):
+        if row >= 0:
+            out[k, row] = integrals.C6[k]
+    return out
+
+
+# --- polynomials in cos q, sin q, delta and xd --------------------------------------------------
+
+@dataclass(frozen=True)
+class Variables:
+    """The polynomial ring of the derivation and its generators.
+
+    Every quantity of the derivation is a polynomial in ``cos q_i``, ``sin q_i``, ``delta`` and
+    ``xd`` with float coefficients (SymPy's sparse ``PolyElement`` over ``RR``), which keeps products
+    and derivatives fast. ``d/dq_i`` is the chain rule ``cos q_i d/dsin q_i - sin q_i d/dcos q_i``.
+
+    Attributes
+    ----------
+    ring : sympy.polys.rings.PolyRing
+    position : tuple
+        Per coordinate of x: the pair (cos q_i, sin q_i) of generators for a joint, (delta,) for a
+        deflection.
+    velocity : tuple
+        The generator of each ``xd_a``.
+    """
+
+    ring: object
+    position: tuple
+    velocity: tuple
+
+
+def polynomial_variables(names):
+    """Ring whose generators are, coordinate by coordinate, (cos q, sin q) or delta, then xd.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Coordinate names, joints starting with "q".
+
+    Returns
+    -------
+    Variables
+    """
+    symbols = []
+    for name in names:
+        symbols += [f"cos_{name}", f"sin_{name}"] if name.startswith("q") else [name]
+    ring_, *gens = polys_ring(symbols + [f"{name}_dot" for name in names], RR)
+    position, k = [], 0
+    for name in names:
+        width = 2 if name.startswith("q") else 1
+        position.append(tuple(gens[k:k + width]))
+        k += width
+    return Variables(ring_, tuple(position), tuple(gens[k:]))
+
+
+def partial(variables, polynomial, a):
+    """Derivative of a polynomial along coordinate ``x_a``.
+
+    Parameters
+    ----------
+    variables : Variables
+    polynomial : PolyElement
+    a : int
+
+    Returns
+    -------
+    PolyElement
+    """
+    position = variables.position[a]
+    if len(position) == 1:
+        return polynomial.diff(position[0])
+    cos, sin = position
+    return cos * polynomial.diff(sin) - sin * polynomial.diff(cos)
+
+
+def time_derivative(variables, matrix):
+    """``sum_a dM/dx_a xd_a`` of a matrix of polynomials.
+
+    Parameters
+    ----------
+    variables : Variables
+    matrix : ndarray of PolyElement
+
+    Returns
+    -------
+    ndarray of PolyElement, same shape
+    """
+    out = np.full(matrix.shape, variables.ring.zero, dtype=object)
+    for a, velocity in enumerate(variables.velocity):
+        out = out + np.vectorize(lambda p: partial(variables, p, a) * velocity, otypes=[object])(matrix)
+    return out
+
+
+@dataclass(frozen=True)
+class NumericPolynomials:
+    """An array of polynomials, evaluated as ``sum coefficient * prod(values ** exponents)``.
+
+    Attributes
+    ----------
+    exponents : ndarray, shape (n_terms, n_generators)
+    coefficients : ndarray, shape (n_terms,)
+    entries : ndarray, shape (n_terms,)
+        Flat index of the array entry each term belongs to.
+    shape : tuple of int
+    """
+
+    exponents: np.ndarray
+    coefficients: np.ndarray
+    entries: np.ndarray
+    shape: tuple
+
+    def __call__(self, values):
+        """Evaluate at ``values``, ndarray of shape (n_generators,), real or complex."""
+        terms = self.coefficients * np.prod(values ** self.exponents, axis=1)
+        out = np.zeros(int(np.prod(self.shape)), dtype=terms.dtype)
+        np.add.at(out, self.entries, terms)
+        return out.reshape(self.shape)
+
+
+def numeric_polynomials(variables, array):
+    """Flatten an array of polynomials into a :class:`NumericPolynomials`.
+
+    Parameters
+    ----------
+    variables : Variables
+    array : ndarray of PolyElement
+
+    Returns
+    -------
+    NumericPolynomials
+    """
+    array = np.asarray(array, dtype=object)
+    terms = [(entry, monomial, float(c)) for entry, p in enumerate(array.ravel())
+             for monomial, c in p.terms()]
+    n_generators = len(variables.ring.gens)
+    return NumericPolynomials(
+        exponents=np.array([t[1] for t in terms], dtype=int).reshape(-1, n_generators),
+        coefficients=np.array([t[2] for t in terms]),
+        entries=np.array([t[0] for t in terms], dtype=int),
+        shape=array.shape)
+
+
+@dataclass(frozen=True)
+class LagrangeReference:
+    """Numeric brute-force Lagrange reference of one robot.
+
+    Attributes
+    ----------
+    coordinates : tuple of str
+        Names of x in MODEL.md order (``q1, d1_1, ..., q2, ...``).
+    joint_indices : tuple of int
+        Index in x of q1..qn.
+    inertia, remaining, energies : NumericPolynomials
+        ``I`` (ndof, ndof), ``Re`` without tau (ndof,), and (T, V) (2,) as polynomials in the
+        generators of :func:`polynomial_variables`.
+    """
+
+    coordinates: tuple
+    joint_indices: tuple
+    inertia: NumericPolynomials
+    remaining: NumericPolynomials
+    energies: NumericPolynomials
+
+    def generator_values(self, x, xd):
+        """Generator values at a state: (cos q, sin q) or delta per coordinate, then xd.
+
+        Parameters
+        ----------
+        x, xd : array_like, shape (ndof,)
+            Real, or complex for complex-step derivatives.
+
+        Returns
+        -------
+        ndarray, shape (ndof + n_links + ndof,)
+        """
+        x, xd = np.asarray(x), np.asarray(xd)
+        values = []
+        for a, value in enumerate(x):
+            values += [np.cos(value), np.sin(value)] if a in self.joint_indices else [value]
+        return np.concatenate([values, xd])
+
+    def mass_matrix(self, x):
+        """``I(x)``, ndarray of shape (ndof, ndof)."""
+        return self.inertia(self.generator_values(x, np.zeros(len(self.coordinates))))
+
+    def rhs(self, x, xd, tau):
+        """``Re(x, xd, tau)``, ndarray of shape (ndof,); ``tau`` has shape (n_links,)."""
+        out = self.remaining(self.generator_values(x, xd))
+        out[list(self.joint_indices)] += np.asarray(tau, dtype=float)
+        return out
+
+    def energy(self, x, xd):
+        """``(kinetic, potential)`` as floats."""
+        kinetic, potential = self.energies(self.generator_values(x, xd))
+        return float(kinetic), float(potential)
+
+
+# --- kinematics ---------------------------------------------------------------------------------
+
+def joint_transform(variables, joint, a):
+    """``A_i = RotX(alpha) TransZ(d) RotZ(theta0 + q)`` (MODEL.md), q the coordinate ``x_a``.
+
+    Parameters
+    ----------
+    variables : Variables
+    joint : flexarm.Joint
+    a : int
+        Index of q_i in x.
+
+    Returns
+    -------
+    ndarray of PolyElement, shape (4, 4)
+    """
+    cos_q, sin_q = variables.position[a]
+    c = cos_q * np.cos(joint.theta0) - sin_q * np.sin(joint.theta0)
+    s = sin_q * np.cos(joint.theta0) + cos_q * np.sin(joint.theta0)
+    zero, one = variables.ring.zero, variables.ring.one
+    turn = np.array([[c, -s, zero, zero], [s, c, zero, zero], [zero, zero, one, zero],
+                     [zero, zero, zero, one]], dtype=object)
+    ca, sa = np.cos(joint.alpha), np.sin(joint.alpha)
+    twist = np.array([[1, 0, 0, 0], [0, ca, -sa, 0], [0, sa, ca, 0], [0, 0, 0, 1]])
+    lift = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, joint.d], [0, 0, 0, 1]])
+    return (twist @ lift) @ turn
+
+
+def link_transform(variables, length, modes, delta):
+    """``E_i = H_i + sum_j delta_ij M_ij`` (eqs. 6-8).
+
+    Parameters
+    ----------
+    variables : Variables
+    length : float
+    modes : sequence of flexarm.modes.Mode, length m
+    delta : sequence of PolyElement, length m
+
+    Returns
+    -------
+    ndarray of PolyElement, shape (4, 4)
+    """
+    H = np.eye(4)
+    H[0, 3] = length
+    E = H * variables.ring.one
+    for mode, d in zip(modes, delta):
+        E = E + mode_matrix(mode, length) * d
+    return E
+
+
+def chain_transforms(variables, robot, integrals, joints, delta):
+    """``T_1 = A_1``, ``T_i = T_{i-1} E_{i-1} A_i`` (eq. 5).
+
+    Parameters
+    ----------
+    variables : Variables
+    robot : flexarm.Robot
+    integrals : sequence of LinkIntegrals, one per link
+    joints : sequence of int
+        Index of q_i in x.
+    delta : sequence of sequences of PolyElement, one per link
+
+    Returns
+    -------
+    list of ndarray of PolyElement, shape (4, 4)
+    """
+    transforms = [joint_transform(variables, robot.joints[0], joints[0])]
+    for i in range(1, robot.n_links):
+        E = link_transform(variables, robot.links[i - 1].length, integrals[i - 1].modes, delta[i - 1])
+        transforms.append(transforms[-1] @ E @ joint_transform(variables, robot.joints[i], joints[i]))
+    return transforms
+
+
+def trace_product(left, middle, right):
+    """``Tr(left middle right^T)``.
+
+    Parameters
+    ----------
+    left, middle, right : ndarray, shape (4, 4)
+
+    Returns
+    -------
+    PolyElement
+    """
+    return np.sum((left @ middle) * right)
+
+
+# --- energies -----------------------------------------------------------------------------------
+
+def combination(zero, matrices, u, v=None):
+    """``sum_j u_j matrices[j]`` (one index) or ``sum_jk u_j v_k matrices[j, k]`` (two indices).
+
+    Parameters
+    ----------
+    zero : PolyElement
+        The ring's zero.
+    matrices : ndarray, shape (m, ...) or (m, m, ...)
+    u, v : sequence of PolyElement, length m
+
+    Returns
+    -------
+    ndarray of PolyElement, shape ``matrices.shape[1:]`` or ``matrices.shape[2:]``
+    """
+    if v is None:
+        terms = [matrices[j] * u[j] for j in range(len(u))]
+        shape = matrices.shape[1:]
+    else:
+        terms = [matrices[j, k] * (u[j] * v[k]) for j, k in itertools.product(range(len(u)), repeat=2)]
+        shape = matrices.shape[2:]
+    return sum(terms, np.full(shape, zero, dtype=object))
+
+
+def quadratic_form(zero, matrix, u, v):
+    """``u^T matrix v`` for a numeric matrix.
+
+    Parameters
+    ----------
+    zero : PolyElement
+    matrix : ndarray, shape (m, m)
+    u, v : sequence of PolyElement, length m
+
+    Returns
+    -------
+    PolyElement
+    """
+    return sum((matrix[j, k] * (u[j] * v[k]) for j, k in itertools.product(range(len(u)), repeat=2)),
+               zero)
+
+
+def link_kinetic_energy(zero, T, Td, integrals, delta, deltad):
+    """Kinetic energy of one link and its tip mass (module docstring's expansion).
+
+    Parameters
+    ----------
+    zero : PolyElement
+    T, Td : ndarray of PolyElement, shape (4, 4)
+        ``T_i`` and its time derivative.
+    integrals : LinkIntegrals
+    delta, deltad : sequence of PolyElement, length m
+
+    Returns
+    -------
+    PolyElement
+    """
+    C1, C2 = c1_matrices(integrals), c2_matrices(integrals)
+    B5 = c3_matrix(integrals) + combination(zero, C2 + C2.transpose(0, 2, 1), delta) \
+        + combination(zero, C1, delta, delta)
+    B4 = combination(zero, C2, deltad) + combination(zero, C1, delta, deltad)
+    return (trace_product(Td, B5, Td) + 2 * trace_product(Td, B4, T)
+            + trace_product(T, combination(zero, C1, deltad, deltad), T)
+            + quadratic_form(zero, integrals.C4, deltad, deltad))
+
+
+def link_potential_energy(zero, T, integrals, delta, gravity):
+    """Gravity and strain energy of one link: ``-g^T T (C5 + sum_k delta_k C6_k) + ½ delta^T K delta``.
+
+    Parameters
+    ----------
+    zero : PolyElement
+    T : ndarray of PolyElement, shape (4, 4)
+    integrals : LinkIntegrals
+    delta : sequence of PolyElement, length m
+    gravity : sequence of float, length 3
+
+    Returns
+    -------
+    PolyElement
+    """
+    rbar = c5_vector(integrals) + combination(zero, c6_vectors(integrals), delta)
+    gravitational = -(np.array([*gravity, 0.0]) @ T @ rbar)
+    return gravitational + quadratic_form(zero, integrals.K, delta, delta) * 0.5
+
+
+def energies(variables, robot, integrals, joints):
+    """Kinetic energy, potential energy and dissipation function of the robot.
+
+    Parameters
+    ----------
+    variables : Variables
+    robot : flexarm.Robot
+    integrals : sequence of LinkIntegrals, one per link
+    joints : sequence of int
+        Index of q_i in x.
+
+    Returns
+    -------
+    kinetic, potential, dissipation : PolyElement
+    """
+    ends = list(joints[1:]) + [len(variables.position)]
+    delta = [[variables.position[a][0] for a in range(j + 1, e)] for j, e in zip(joints, ends)]
+    deltad = [variables.velocity[j + 1:e] for j, e in zip(joints, ends)]
+    transforms = chain_transforms(variables, robot, integrals, joints, delta)
+    zero = variables.ring.zero
+    kinetic = potential = dissipation = zero
+    for T, li, d, dd in zip(transforms, integrals, delta, deltad):
+        kinetic += link_kinetic_energy(zero, T, time_derivative(variables, T), li, d, dd)
+        potential += link_potential_energy(zero, T, li, d, robot.gravity)
+        dissipation += quadratic_form(zero, li.D, dd, dd) * 0.5
+    return kinetic, potential, dissipation
+
+
+# --- Lagrange's equations -----------------------------------------------------------------------
+
+def coordinate_names(integrals):
+    """Names of x in MODEL.md order: ``q1, d1_1, .., d1_m1, q2, ...``.
+
+    Parameters
+    ----------
+    integrals : sequence of LinkIntegrals, one per link
+
+    Returns
+    -------
+    tuple of str
+    """
+    names = []
+    for i, link_integrals_i in enumerate(integrals, start=1):
+        names += [f"q{i}"] + [f"d{i}_{j}" for j in range(1, len(link_integrals_i.modes) + 1)]
+    return tuple(names)
+
+
+def lagrange_equations(variables, kinetic, potential, dissipation):
+    """Inertia matrix and remaining dynamics (without tau) from Lagrange's equations.
+
+    Parameters
+    ----------
+    variables : Variables
+    kinetic, potential, dissipation : PolyElement
+
+    Returns
+    -------
+    inertia : ndarray of PolyElement, shape (ndof, ndof)
+        ``d²T/dxd dxd`` (upper triangle derived, mirrored).
+    remaining : ndarray of PolyElement, shape (ndof,)
+        ``-[d/dt dT/dxd - dT/dx]_(xdd = 0) - dV/dx - dD/dxd``.
+    """
+    xd, n = variables.velocity, len(variables.velocity)
+    momenta = [kinetic.diff(v) for v in xd]
+    inertia = np.empty((n, n), dtype=object)
+    for a, b in itertools.combinations_with_replacement(range(n), 2):
+        inertia[a, b] = inertia[b, a] = momenta[a].diff(xd[b])
+    remaining = np.empty(n, dtype=object)
+    for a in range(n):
+        rate = sum((partial(variables, momenta[a], b) * xd[b] for b in range(n)), variables.ring.zero)
+        remaining[a] = -(rate - partial(variables, kinetic, a) + partial(variables, potential, a)
+                         + dissipation.diff(xd[a]))
+    return inertia, remaining
+
+
+def lagrange_reference(robot, integrals=None):
+    """Derive the brute-force Lagrange reference of a small robot.
+
+    Parameters
+    ----------
+    robot : flexarm.Robot
+    integrals : sequence of LinkIntegrals, optional
+        One per link; by default ``link_integrals(link)`` of each link.
+
+    Returns
+    -------
+    LagrangeReference
+    """
+    if integrals is None:
+        integrals = tuple(link_integrals(link) for link in robot.links)
+    names = coordinate_names(integrals)
+    joints = tuple(a for a, name in enumerate(names) if name.startswith("q"))
+    variables = polynomial_variables(names)
+    kinetic, potential, dissipation = energies(variables, robot, integrals, joints)
+    inertia, remaining = lagrange_equations(variables, kinetic, potential, dissipation)
+    return LagrangeReference(
+        coordinates=names,
+        joint_indices=joints,
+        inertia=numeric_polynomials(variables, inertia),
+        remaining=numeric_polynomials(variables, remaining),
+        energies=numeric_polynomials(variables, np.array([kinetic, potential], dtype=object)),
+    )
+
+# --- direct quadrature over the mode shapes (one link) ------------------------------------------
+
+STIFFNESS = {"y": ("EI_z", "kGA_y"), "z": ("EI_y", "kGA_z"), "torsion": ("GJ", None),
+             "axial": ("EA", None)}
+"""Section fields of each family's strain energy: bending (or torsion/axial) stiffness, shear."""
+
+
+def gauss_points(length, n_points):
+    """Gauss-Legendre nodes and weights on [0, length].
+
+    Returns
+    -------
+    eta, weights : ndarray, shape (n_points,)
+    """
+    nodes, weights = np.polynomial.legendre.leggauss(n_points)
+    return length / 2 * (nodes + 1), length / 2 * weights
+
+
+def joint_matrices(joint, q):
+    """Numeric ``A = RotX(alpha) TransZ(d) RotZ(theta0 + q)`` and ``U = dA/dq``.
+
+    Returns
+    -------
+    A, U : ndarray, shape (4, 4)
+    """
+    ca, sa = np.cos(joint.alpha), np.sin(joint.alpha)
+    base = np.array([[1, 0, 0, 0], [0, ca, -sa, 0], [0, sa, ca, 0], [0, 0, 0, 1]]) \
+        @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, joint.d], [0, 0, 0, 1]])
+    c, s = np.cos(q + joint.theta0), np.sin(q + joint.theta0)
+    turn = np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    turn_d = np.array([[-s, -c, 0, 0], [c, -s, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]])
+    return base @ turn, base @ turn_d
+
+
+def one_link_fields(robot, modes, x, xd, eta):
+    """Base-frame position and velocity of the points at eta, and their rotation rates (one link).
+
+    Parameters
+    ----------
+    robot : flexarm.Robot
+        A one-link robot.
+    modes : sequence of flexarm.modes.Mode, length m
+    x, xd : ndarray, shape (1 + m,)
+    eta : ndarray, shape (N,)
+
+    Returns
+    -------
+    p, p_dot, theta_dot : ndarray, shape (3, N)
+        ``theta_dot`` in the link frame (deformation rotation only).
+    """
+    if robot.n_links != 1:
+        raise ValueError(f"robot {robot.name!r}: the quadrature check needs 1 link, not {robot.n_links}")
+    eta = np.atleast_1d(np.asarray(eta, dtype=float))
+    shapes = [mode_vectors(mode, eta) for mode in modes]
+    r = np.vstack([eta, np.zeros((2, eta.size)), np.ones(eta.size)])
+    r_dot, theta_dot = np.zeros((4, eta.size)), np.zeros((3, eta.size))
+    for (shape, rotation), d, d_dot in zip(shapes, x[1:], xd[1:]):
+        r[:3] += d * shape
+        r_dot[:3] += d_dot * shape
+        theta_dot += d_dot * rotation
+    A, U = joint_matrices(robot.joints[0], x[0])
+    return (A @ r)[:3], (U @ r * xd[0] + A @ r_dot)[:3], theta_dot
+
+
+def kinetic_energy_quadrature(robot, modes, x, xd, n_points=64):
+    """``½ ∫ rho |p_dot|² + ½ M |p_dot(l)|² + ½ ∫ theta_dot^T J theta_dot + tip rotary term``.
+
+    Parameters
+    ----------
+    robot : flexarm.Robot
+        A one-link robot.
+    modes : sequence of flexarm.modes.Mode, length m
+    x, xd : ndarray, shape (1 + m,)
+    n_points : int
+        Gauss-Legendre points on the link.
+
+    Returns
+    -------
+    float
+    """
+    link = robot.links[0]
+    eta, weights = gauss_points(link.length, n_points)
+    _, p_dot, theta_dot = one_link_fields(robot, modes, x, xd, eta)
+    _, tip_dot, tip_theta_dot = one_link_fields(robot, modes, x, xd, [link.length])
+    J, J_tip = np.array(link.section.rotary_inertia), np.array(link.tip_inertia)
+    distributed = link.section.mass_per_length * np.sum(p_dot**2, axis=0) \
+        + J @ theta_dot**2
+    tip = link.tip_mass * np.sum(tip_dot**2) + J_tip @ tip_theta_dot[:, 0]**2
+    return 0.5 * (weights @ distributed + tip)
+
+
+def strain_energy_quadrature(link, modes, delta, n_points=64):
+    """``½ ∫`` of MODEL.md's strain terms, family by family, from the mode shapes' derivatives.
+
+    Bending: ``EI (sum delta Psi')² + kGA (sum delta (W' - Psi))²`` (the shear term vanishes for
+    Euler-Bernoulli, where Psi = W'); torsion ``GJ (sum delta Phi')²``; axial ``EA (sum delta U')²``.
+
+    Parameters
+    ----------
+    link : flexarm.Link
+    modes : sequence of flexarm.modes.Mode, length m
+    delta : ndarray, shape (m,)
+    n_points : int
+
+    Returns
+    -------
+    float
+    """
+    eta, weights = gauss_points(link.length, n_points)
+    density = np.zeros(eta.size)
+    for family, (stiffness, shear) in STIFFNESS.items():
+        members = [(mode, d) for mode, d in zip(modes, delta) if mode.family == family]
+        if family == "axial":
+            strain = sum(d * mode.displacement_d(eta) for mode, d in members)
+        else:
+            strain = sum(d * mode.rotation_d(eta) for mode, d in members)
+        density += getattr(link.section, stiffness) * strain**2
+        if shear is not None:
+            sliding = sum(d * (mode.displacement_d(eta) - mode.rotation(eta)) for mode, d in members)
+            density += getattr(link.section, shear) * sliding**2
+    return 0.5 * weights @ density
+
+
+def potential_energy_quadrature(robot, modes, x, n_points=64):
+    """Gravity ``-∫ rho g.p - M g.p(l)`` plus strain energy of a one-link robot.
+
+    Parameters
+    ----------
+    robot : flexarm.Robot
+        A one-link robot.
+    modes : sequence of flexarm.modes.Mode, length m
+    x : ndarray, shape (1 + m,)
+    n_points : int
+
+    Returns
+    -------
+    float
+    """
+    link = robot.links[0]
+    eta, weights = gauss_points(link.length, n_points)
+    still = np.zeros_like(x)
+    p, _, _ = one_link_fields(robot, modes, x, still, eta)
+    tip, _, _ = one_link_fields(robot, modes, x, still, [link.length])
+    g = np.asarray(robot.gravity, dtype=float)
+    gravitational = -link.section.mass_per_length * weights @ (g @ p) - link.tip_mass * (g @ tip)[0]
+    return gravitational + strain_energy_quadrature(link, modes, x[1:], n_points)

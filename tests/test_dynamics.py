@@ -1,0 +1,177 @@
+"""The generated, compiled model against the independent references and physics invariants.
+
+1. Rigid limit: ``I``, ``Re`` and the energies equal Pinocchio's ``crba``, ``tau - rnea(q, qd, 0)``
+   and energies.
+2. Brute force: ``I``, ``Re`` and the energies equal the Lagrange reference (tests/reference/lagrange.py).
+3. Modal consistency: a link alone gives back the mode solver's frequencies, and for the paper's
+   arm the frequencies quoted with Table 1 (4.045, 54.97, 174.7 Hz; 4.568, 28.63, 80.15 Hz).
+4. Energy: undamped unforced motion conserves T + V; with damping and torques the change of T + V
+   equals the work of the torques minus the dissipation ``∫ deltad^T D deltad dt``.
+5. ``I`` is symmetric positive definite.
+Every test builds (or loads from the build cache) small models once per session.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from flexarm.modes import all_link_modes
+from reference import (ONE_LINK, dissipation_matrix, joint_indices, link_alone, mass_scaling,
+                       modal_frequencies, random_state, relative_error, undamped)
+from reference import rigid_pinocchio
+
+pytestmark = pytest.mark.compiles
+
+RIGID = ["planar_rigid_2link", "spatial_rigid_4link"]
+FLEXIBLE = ["flexible_1link", "flexible_2link"]
+STATES = 5
+
+
+@pytest.mark.parametrize("robot_name", RIGID)
+def test_rigid_limit_equals_pinocchio(robot_name, request, built_model, rng):
+    robot = request.getfixturevalue(robot_name)
+    model, reference = built_model(robot), rigid_pinocchio.pinocchio_model(robot)
+    for _ in range(STATES):
+        q, qd = random_state(robot, rng, rate=2.0)
+        tau = rng.uniform(-1.0, 1.0, robot.n_links)
+        assert relative_error(model.mass_matrix(q), rigid_pinocchio.mass_matrix(reference, q)) < 1e-10
+        assert relative_error(model.rhs(q, qd, tau), rigid_pinocchio.rhs(reference, q, qd, tau)) < 1e-10
+        assert model.energy(q, qd) == pytest.approx(rigid_pinocchio.energy(reference, q, qd), rel=1e-10)
+
+
+@pytest.mark.parametrize("robot_name", FLEXIBLE)
+def test_coordinates_follow_model_order(robot_name, request, built_model, lagrange):
+    robot = request.getfixturevalue(robot_name)
+    model, reference = built_model(robot), lagrange(robot)
+    assert model.coordinates == reference.coordinates
+    assert tuple(model.joint_indices) == reference.joint_indices == tuple(joint_indices(robot))
+
+
+@pytest.mark.parametrize("robot_name", FLEXIBLE)
+def test_brute_force_lagrange_equals_model(robot_name, request, built_model, lagrange, rng):
+    """``I``, ``Re`` and its velocity part ``Re(x, xd, 0) - Re(x, 0, 0)`` to 1e-12 of their norms,
+    as they are and in mass-normalised coordinates (where the small entries count as much)."""
+    robot = request.getfixturevalue(robot_name)
+    model, reference = built_model(robot), lagrange(robot)
+    for _ in range(STATES):
+        x, xd = random_state(robot, rng)
+        tau, free = rng.uniform(-1.0, 1.0, robot.n_links), np.zeros(robot.n_links)
+        expected = reference.mass_matrix(x)
+        s = mass_scaling(expected)
+        pairs = [(model.mass_matrix(x), expected, np.outer(s, s)),
+                 (model.rhs(x, xd, tau), reference.rhs(x, xd, tau), s),
+                 (model.rhs(x, xd, free) - model.rhs(x, 0 * xd, free),
+                  reference.rhs(x, xd, free) - reference.rhs(x, 0 * xd, free), s)]
+        for value, wanted, scale in pairs:
+            assert relative_error(value, wanted) < 1e-12
+            assert relative_error(scale * value, scale * wanted) < 1e-12
+
+
+@pytest.mark.parametrize("robot_name", FLEXIBLE)
+def test_energies_equal_lagrange(robot_name, request, built_model, lagrange, rng):
+    robot = request.getfixturevalue(robot_name)
+    model, reference = built_model(robot), lagrange(robot)
+    for _ in range(STATES):
+        x, xd = random_state(robot, rng)
+        assert model.energy(x, xd) == pytest.approx(reference.energy(x, xd), rel=1e-12)
+
+
+@pytest.mark.parametrize("name", ONE_LINK)
+def test_link_alone_gives_mode_frequencies(name, request, built_model):
+    source, i = ONE_LINK[name]
+    robot = link_alone(request.getfixturevalue(source), i)
+    model = built_model(robot)
+    expected = np.sort([mode.omega for mode in all_link_modes(robot.links[0])])
+    assert modal_frequencies(model.mass_matrix, model.rhs, model.ndof) == pytest.approx(expected, rel=1e-10)
+
+
+# Frequencies [Hz] of the paper's links alone, as quoted (to 4 digits) with the paper's Table 1.
+PAPER_HZ = {0: (4.045, 54.97, 174.7), 1: (4.568, 28.63, 80.15)}
+
+
+@pytest.mark.parametrize("i", [0, 1], ids=["link1_motor_at_tip", "link2_clamped_free"])
+def test_paper_links_have_the_quoted_frequencies(i, paper_arm, built_model):
+    """Within half a unit of the last quoted digit."""
+    model = built_model(link_alone(paper_arm, i))
+    hertz = modal_frequencies(model.mass_matrix, model.rhs, model.ndof) / (2 * np.pi)
+    quoted = np.array(PAPER_HZ[i])
+    last_digit = 10.0 ** (np.floor(np.log10(quoted)) - 3)
+    assert np.all(np.abs(hertz - quoted) <= 0.5 * last_digit)
+
+
+def energy_run(model, x0, xd0, torque, seconds, samples=201):
+    """Integrate ``I xdd = Re`` with DOP853 (rtol 1e-11, atol 1e-12), with the work terms as states.
+
+    Returns
+    -------
+    energy : ndarray, shape (samples,)
+        ``T + V`` along the motion.
+    work : ndarray, shape (samples, 2)
+        ``∫ tau.qd dt`` and ``∫ deltad^T D deltad dt`` from 0.
+    kinetic : ndarray, shape (samples,)
+    """
+    n, joints, D = model.ndof, list(model.joint_indices), dissipation_matrix(model.robot)
+
+    def flow(t, y):
+        x, xd, tau = y[:n], y[n:2 * n], torque(t)
+        return np.concatenate([xd, model.accel(x, xd, tau), [tau @ xd[joints], xd @ D @ xd]])
+    times = np.linspace(0.0, seconds, samples)
+    solution = solve_ivp(flow, (0.0, seconds), np.concatenate([x0, xd0, [0.0, 0.0]]), method="DOP853",
+                         rtol=1e-11, atol=1e-12, t_eval=times)
+    assert solution.success, solution.message
+    energies = np.array([model.energy(y[:n], y[n:2 * n]) for y in solution.y.T])
+    return energies.sum(axis=1), solution.y[2 * n:].T, energies[:, 0]
+
+
+def initial_state(robot):
+    """A non-trivial start: joints turned and spinning, mode k of every family deflected by
+    ``1 mm / k²`` (or mrad) and moving at ``20 mm/s / k``."""
+    x, xd = [], []
+    for q, qd, link in zip(np.linspace(0.3, -0.5, robot.n_links), np.linspace(2.0, -3.0, robot.n_links),
+                           robot.links):
+        numbers = np.concatenate([np.arange(1.0, count + 1) for _, count in link.modes.items()])
+        x += [q, *(1.0e-3 / numbers**2)]
+        xd += [qd, *(2.0e-2 / numbers)]
+    return np.array(x), np.array(xd)
+
+
+@pytest.mark.parametrize("robot_name", ["paper_arm", "flexible_2link"])
+def test_undamped_unforced_motion_conserves_energy(robot_name, request, built_model):
+    """Drift of T + V over 2 s below 1e-8 of the largest kinetic energy of the motion."""
+    robot = request.getfixturevalue(robot_name)
+    model = built_model(robot).with_parameters(undamped(robot))
+    x0, xd0 = initial_state(robot)
+    energy, _, kinetic = energy_run(model, x0, xd0, lambda t: np.zeros(robot.n_links), seconds=2.0)
+    assert np.ptp(kinetic) > 1e-2 * kinetic.max()
+    assert np.max(np.abs(energy - energy[0])) < 1e-8 * kinetic.max()
+
+
+def torque(t):
+    """Smooth torques on two joints [N m]: the size of the paper's (0.5 and 0.1 N m peaks)."""
+    return np.array([0.5 * np.sin(3.0 * t), 0.1 * np.cos(5.0 * t)])
+
+
+@pytest.mark.parametrize("robot_name", ["paper_arm", "flexible_2link"])
+def test_damped_forced_energy_balance(robot_name, request, built_model):
+    """``T + V - (T + V)(0) = ∫ tau.qd - ∫ deltad^T D deltad`` to 1e-6 of the work exchanged, over
+    the 1.2 s window of the paper's simulation."""
+    robot = request.getfixturevalue(robot_name)
+    x0, xd0 = initial_state(robot)
+    energy, work, _ = energy_run(built_model(robot), x0, xd0, torque, seconds=1.2)
+    supplied, dissipated = work[:, 0], work[:, 1]
+    scale = np.max(np.abs(supplied)) + dissipated[-1]
+    assert dissipated[-1] > 1e-6 * scale
+    assert np.max(np.abs(energy - energy[0] - (supplied - dissipated))) < 1e-6 * scale
+
+
+@pytest.mark.parametrize("robot_name", ["flexible_1link", "flexible_2link", "paper_arm",
+                                        "spatial_rigid_4link"])
+def test_mass_matrix_symmetric_positive_definite(robot_name, request, built_model, rng):
+    robot = request.getfixturevalue(robot_name)
+    model = built_model(robot)
+    for _ in range(STATES):
+        x, _ = random_state(robot, rng)
+        inertia = model.mass_matrix(x)
+        assert np.linalg.norm(inertia - inertia.T) <= 1e-14 * np.linalg.norm(inertia)
+        assert np.linalg.eigvalsh(inertia).min() > 0.0
