@@ -123,3 +123,10 @@ def test_gen_arm_reports_a_bad_robot_file(tmp_path, capsys):
     bad.write_text('name = "x"\ngravity = [0, 0, -9.81]\n[[joints]]\n[[links]]\nlenght = 0.5\n')
     assert gen_arm(["--robot", str(bad), "--out", str(tmp_path)]) == 2
     assert "arm.toml: links[1].lenght: unknown key 'lenght' (did you mean 'length'?)" in capsys.readouterr().err
+
+
+def test_fast_math_is_an_option_with_its_own_build(tmp_path, capsys):
+    arguments = ["--links", "1", "--modes", "1", "--out", str(tmp_path), "--quiet"]
+    assert gen_arm(arguments) == 0 and gen_arm([*arguments, "--fast-math"]) == 0
+    locations = [line.split()[-1] for line in capsys.readouterr().out.splitlines() if line.startswith("location")]
+    assert len(set(locations)) == 2

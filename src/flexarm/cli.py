@@ -31,6 +31,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, default=Path("build"), help="build directory (default ./build)")
     parser.add_argument("--emit-c", type=Path, metavar="DIR", help="also write the standalone C files to DIR")
     parser.add_argument("--cc", default=None, help="C compiler (default: $CC or cc)")
+    parser.add_argument("--fast-math", action="store_true",
+                        help="compile with -ffast-math: faster long sums, different rounding (a separate build)")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
     return parser
 
@@ -40,6 +42,13 @@ def _robot(args):
         return load_robot(args.robot)
     families = tuple(f.strip() for f in args.families.split(",")) if args.families else None
     return default_arm(args.links, args.modes, families)
+
+
+def _compiler_options(args) -> CompilerOptions:
+    options = CompilerOptions(cc=args.cc) if args.cc else CompilerOptions()
+    if args.fast_math:
+        options = CompilerOptions(cc=options.cc, flags=options.flags + ("-ffast-math",))
+    return options
 
 
 def _progress(quiet: bool):
@@ -92,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         robot = _robot(args)
-        options = CompilerOptions(cc=args.cc) if args.cc else CompilerOptions()
+        options = _compiler_options(args)
         model = build(robot, build_dir=args.out, options=options, progress=_progress(args.quiet))
     except (RobotDescriptionError, ValueError, CompilerError) as error:
         print(f"gen-arm: error: {error}", file=sys.stderr)
