@@ -16,6 +16,7 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(VENV)/bin/gen-arm --links 2 --modes 3
+	$(VENV)/bin/sim-arm paper
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -1,0 +1,227 @@
+"""Command line: ``sim-arm`` simulates a built arm and writes its result and figures.
+
+``sim-arm --links 2 --modes 3 --torque bang-bang --peaks 0.5,0.1 --switch 0.45,0.9,0.45,0.9``
+builds (or loads from the cache) an arm of :mod:`flexarm.arms`, or ``--robot FILE.toml`` a described
+one, drives it from rest by bang–bang torques or by ``--torque-table FILE.csv``, and writes
+``result.npz``, ``result.csv`` and the PNG figures of :mod:`flexarm.plots` to ``--out``; it prints
+the mean and standard deviation of every response. ``sim-arm paper`` runs the paper's experiment
+(:mod:`flexarm.experiment`) with the fitted switch times (``--refit`` fits them again) and prints
+the Table 3 comparison.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from . import experiment
+from .arms import default_arm
+from .compile import CompilerError
+from .plots import save_figures
+from .robot import load_robot
+from .simulate import METHODS, SimulationError, simulate
+from .torques import INTERPOLATIONS, TorqueTable, bang_bang
+
+
+def _parser():
+    parser = argparse.ArgumentParser(
+        prog="sim-arm",
+        description="Simulate a flexible-link robot arm; write NPZ, CSV and PNG figures.")
+    parser.add_argument("command", nargs="?", choices=("run", "paper"), default="run",
+                        help="'run' (default): simulate the given torques; 'paper': the paper's "
+                             "experiment and its Table 3 comparison")
+    parser.add_argument("--paper", action="store_true", help="same as the command 'paper'")
+    parser.add_argument("--refit", action="store_true",
+                        help="paper: fit the switch times again instead of using the stored ones")
+    parser.add_argument("--robot", type=Path,
+                        help="robot description (TOML); excludes --links/--modes")
+    parser.add_argument("--links", type=int, help="number of links of the default arm (default 2)")
+    parser.add_argument("--modes", type=int, help="modes per link of the default arm (default 3)")
+    parser.add_argument("--torque", choices=("bang-bang",),
+                        help="torque profile (default bang-bang)")
+    parser.add_argument("--peaks",
+                        help="bang-bang: comma-separated peak torque of each joint [N m]")
+    parser.add_argument("--switch",
+                        help="bang-bang: comma-separated t_acc_end,t_dec_end of each joint [s]")
+    parser.add_argument("--smoothing", type=float,
+                        help="bang-bang: ramp duration [s] (default 0, sharp switches)")
+    parser.add_argument("--torque-table", type=Path, metavar="FILE.csv",
+                        help="CSV of torques: a header row, then rows t [s], tau1 ... taun [N m]")
+    parser.add_argument("--interpolation", choices=INTERPOLATIONS, default="linear",
+                        help="torque table interpolation (default linear)")
+    parser.add_argument("--t-final", type=float, help="end time [s] (default 1.2)")
+    parser.add_argument("--method", choices=tuple(METHODS), default="DOP853",
+                        help="integration method (default DOP853)")
+    parser.add_argument("--rtol", type=float, default=experiment.RTOL,
+                        help="relative tolerance (default 1e-8)")
+    parser.add_argument("--rate", type=float, help="output rate [Hz] (default 200)")
+    parser.add_argument("--out", type=Path, help="output directory (default out/sim, or out/paper)")
+    parser.add_argument("--build-dir", type=Path, default=Path("build"),
+                        help="where models are built and cached (default ./build)")
+    return parser
+
+
+def main(argv=None):
+    """Run ``sim-arm``; the exit status (0, or 2 on an error, which is printed)."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    paper = args.paper or args.command == "paper"
+    problem = _conflicts(args, paper)
+    if problem:
+        parser.error(problem)
+    try:
+        return _paper(args) if paper else _run(args)
+    except (ValueError, OSError, SimulationError, CompilerError) as error:
+        print(f"sim-arm: error: {error}", file=sys.stderr)
+        return 2
+
+
+def _conflicts(args, paper):
+    """The first contradiction among the options, or None."""
+    if args.robot is not None and (args.links is not None or args.modes is not None):
+        return "--robot excludes --links and --modes"
+    fixed = (args.torque, args.peaks, args.switch, args.smoothing, args.torque_table, args.t_final,
+             args.rate)
+    if paper and any(v is not None for v in fixed):
+        return ("paper: the experiment fixes the torques, the window and the rate; "
+                "--torque, --peaks, --switch, --smoothing, --torque-table, --t-final and --rate "
+                "do not apply")
+    if args.refit and not paper:
+        return "--refit applies only to 'sim-arm paper'"
+    if args.torque_table is not None and (args.torque or args.peaks or args.switch
+                                          or args.smoothing is not None):
+        return "--torque-table excludes --torque, --peaks, --switch and --smoothing"
+    return None
+
+
+def _model(args):
+    """The built model of the selected robot."""
+    from .build import build
+
+    if args.robot is not None:
+        robot = load_robot(args.robot)
+    else:
+        robot = default_arm(2 if args.links is None else args.links,
+                            3 if args.modes is None else args.modes)
+    return build(robot, build_dir=args.build_dir)
+
+
+def _run(args):
+    """``sim-arm run``: simulate, write the files, print the statistics."""
+    model = _model(args)
+    torque = _torque(args, model.n_links)
+    result = simulate(model, torque, 1.2 if args.t_final is None else args.t_final,
+                      method=args.method, rtol=args.rtol,
+                      output_rate=experiment.RATE if args.rate is None else args.rate)
+    written = _write(result, args.out or Path("out/sim"))
+    print(_statistics_table(experiment.statistics(result)))
+    print("\nwrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def _paper(args):
+    """``sim-arm paper``: the paper's experiment, its files and the Table 3 comparison."""
+    model = _model(args)
+    if model.n_links != 2:
+        raise ValueError(f"paper: the experiment needs the two-link arm, the model has "
+                         f"{model.n_links} links")
+    switch_times = experiment.SWITCH_TIMES
+    if args.refit:
+        fit = experiment.fit_switch_times(model, method=args.method)
+        switch_times = fit.switch_times
+        residuals = ", ".join(f"{r:+.2e}" for r in fit.residuals)
+        print(f"fitted switch times {_pairs(fit.switch_times)} s; residuals (ours - SIM) "
+              f"{residuals} deg; {fit.evaluations} simulations\n")
+    result = experiment.run(model, switch_times, method=args.method, rtol=args.rtol)
+    stats = experiment.statistics(result)
+    written = _write(result, args.out or Path("out/paper"), experiment.panel_notes(stats))
+    print(f"torques: peaks {experiment.PEAKS} N m, switch times {_pairs(switch_times)} s\n")
+    print(experiment.comparison_table(stats))
+    print("\nVelocities also by differentiating the 200 Hz samples (as the paper did for EXP):\n")
+    print(experiment.differentiated_table(stats, experiment.statistics(result, "differentiated")))
+    print("\nwrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def _write(result, directory, notes=None):
+    """Save `result` as NPZ and CSV and its figures as PNG into `directory`; the paths."""
+    directory.mkdir(parents=True, exist_ok=True)
+    result.save_npz(directory / "result.npz")
+    result.save_csv(directory / "result.csv")
+    figures = save_figures(result, directory, notes)
+    return [directory / "result.npz", directory / "result.csv", *figures]
+
+
+def _torque(args, n_links):
+    """The torque input the options describe."""
+    if args.torque_table is not None:
+        return read_torque_table(args.torque_table, n_links, args.interpolation)
+    if args.peaks is None or args.switch is None:
+        raise ValueError("bang-bang torques need --peaks (one per joint) and --switch "
+                         "(t_acc_end,t_dec_end per joint), or give --torque-table")
+    peaks = _numbers(args.peaks, "--peaks", n_links)
+    switch = _numbers(args.switch, "--switch", 2 * n_links).reshape(n_links, 2)
+    return bang_bang(peaks, switch, 0.0 if args.smoothing is None else args.smoothing)
+
+
+def _numbers(text, option, count):
+    """`count` comma-separated numbers of `option`, ndarray shape (count,)."""
+    try:
+        values = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        raise ValueError(f"{option}: expected comma-separated numbers, got {text!r}") from None
+    if values.size != count:
+        raise ValueError(f"{option}: expected {count} numbers for this arm, got {values.size} "
+                         f"({text!r})")
+    return values
+
+
+def read_torque_table(path, n_links, interpolation="linear"):
+    """Read a torque table from a CSV file: a header row, then rows ``t, tau1, ..., tau_n``.
+
+    Parameters
+    ----------
+    path : path
+        The CSV file; lines starting with ``#`` are skipped, the first other line is the header.
+    n_links : int
+        Number of joints: each row has 1 + n_links fields, time [s] then torques [N m].
+    interpolation : {"linear", "zoh"}
+
+    Returns
+    -------
+    TorqueTable
+    """
+    lines = [line for line in Path(path).read_text().splitlines()
+             if line.strip() and not line.startswith("#")]
+    rows = []
+    for number, line in enumerate(lines[1:], start=2):
+        fields = line.split(",")
+        if len(fields) != 1 + n_links:
+            raise ValueError(f"{path}: data line {number} has {len(fields)} fields, expected "
+                             f"{1 + n_links} (t and one torque per joint)")
+        try:
+            rows.append([float(v) for v in fields])
+        except ValueError:
+            raise ValueError(f"{path}: data line {number} is not numeric: {line!r}") from None
+    if not rows:
+        raise ValueError(f"{path}: no torque rows after the header")
+    data = np.array(rows)
+    return TorqueTable(data[:, 0], data[:, 1:], interpolation)
+
+
+def _statistics_table(stats):
+    """Markdown table of the mean and std of every response."""
+    lines = ["| response | mean | std |", "|---|---:|---:|"]
+    lines += [f"| {key} | {mean:.6g} | {std:.6g} |" for key, (mean, std) in stats.items()]
+    return "\n".join(lines)
+
+
+def _pairs(switch_times):
+    """Switch times as text, e.g. ``(0.45, 0.9), (0.45, 0.9)``."""
+    return ", ".join(f"({t1:.6f}, {t2:.6f})" for t1, t2 in switch_times)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
