@@ -180,7 +180,8 @@ def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, fil
                   guard=prefix.upper() + "H", part_declarations="\n".join(d for d, _ in all_parts))
     header = _template("model.h.tmpl").substitute(fields)
     cdef = _template("model.cdef.tmpl").substitute(fields)
-    sources = [(prefix + "model.c", _template("model.c.tmpl").substitute(fields, routines="\n".join(mains)))]
+    sources = [(prefix + "model.c", _template("model.c.tmpl").substitute(fields, routines="\n".join(mains))),
+               (prefix + "integrator.c", _template("integrator.c.tmpl").substitute(fields))]
     per_file = -(-len(all_parts) // files)
     for number in range(0, len(all_parts), per_file):
         body = "\n".join(d for _, d in all_parts[number:number + per_file])

@@ -56,8 +56,8 @@ class _Failure(Exception):
         self.t, self.y, self.reason = float(t), np.array(y, dtype=float), reason
 
 
-def simulate(model, torque, t_final, *, x0=None, xd0=None, method="DOP853", rtol=1e-8,
-             atol=1e-10, max_step=np.inf, output_rate=200.0, jacobian=None):
+def simulate(model, torque, t_final, *, x0=None, xd0=None, method=None, rtol=1e-8,
+             atol=1e-10, max_step=np.inf, output_rate=200.0, jacobian=None, integrator="scipy", h=None):
     """Integrate the forward dynamics of `model` driven by `torque` from t = 0 to `t_final`.
 
     Parameters
@@ -70,8 +70,10 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method="DOP853", rtol
         Final time [s], > 0.
     x0, xd0 : array-like, shape (ndof,), optional
         Initial coordinates and rates; rest (zeros) by default.
-    method : {"DOP853", "RK45", "Radau", "BDF", "LSODA"}
-        An explicit (RK45, DOP853) or implicit (Radau, BDF, LSODA) method of solve_ivp.
+    method : {"DOP853", "RK45", "Radau", "BDF", "LSODA"} or {"dopri5", "rk4"}, optional
+        An explicit (RK45, DOP853) or implicit (Radau, BDF, LSODA) method of solve_ivp; with
+        ``integrator="compiled"`` a method of :mod:`flexarm.compiled_integrator`. Default: "DOP853",
+        or "dopri5" for the compiled integrator.
     rtol, atol : float or array-like, shape (2 ndof,)
         Relative and absolute tolerances of the local error, as in solve_ivp.
     max_step : float
@@ -81,6 +83,11 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method="DOP853", rtol
     jacobian : callable, optional
         ``jacobian(t, y) -> ndarray (2 ndof, 2 ndof)`` for the implicit methods; by default forward
         differences of the model's accel (:meth:`Dynamics.jacobian`).
+    integrator : {"scipy", "compiled"}
+        "scipy": the step loop of this module over solve_ivp's methods; "compiled": the loop in C
+        of :func:`flexarm.compiled_integrator.simulate_compiled` (`torque` must be a TorqueTable).
+    h : float, optional
+        The step of the compiled "rk4" method [s]; only used there.
 
     Returns
     -------
@@ -93,6 +100,14 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method="DOP853", rtol
         evaluated (ValueError or flexarm.ModelEvaluationError, e.g. I not positive definite) or
         the solver fails (e.g. the step size collapses). It carries the partial result.
     """
+    if integrator == "compiled" and jacobian is None:
+        from .compiled_integrator import simulate_compiled   # here: that module imports this one
+        return simulate_compiled(model, torque, t_final, x0=x0, xd0=xd0, method=method or "dopri5",
+                                 rtol=rtol, atol=atol, h=h, max_step=max_step, output_rate=output_rate)
+    if integrator != "scipy" or h is not None:
+        raise ValueError(f"integrator must be 'scipy' or 'compiled' (which takes no jacobian), and h "
+                         f"is used by the compiled 'rk4' only; got integrator={integrator!r}, h={h!r}")
+    method = "DOP853" if method is None else method
     torque = as_torque(torque, model.n_links)
     y0 = _initial_state(model, x0, xd0)
     _check_options(t_final, method, rtol, atol, max_step, output_rate, jacobian)

@@ -1,0 +1,162 @@
+"""Compiled-integrator benchmark (issue 5's figures): the paper's 1.2 s manoeuvre, and a batch.
+
+1. The default arm under the smoothed bang–bang torques (peaks 0.5 and 0.1 N m, switch times
+   (0.25, 0.5) and (0.3, 0.6) s, ramps of 0.01 s) over 1.2 s at rtol 1e-8, atol 1e-10, 200 Hz output:
+   median wall time of the compiled DOPRI5 against :func:`flexarm.simulate` driving the same compiled
+   model through scipy (DOP853, the default, and RK45, the same Dormand–Prince pair as DOPRI5), with
+   each one's largest error against a DOP853 run at rtol 1e-12 and the number of accelerations scipy
+   evaluated (a model wrapper counts them).
+2. A batch of runs with the motor mass (link 1's tip mass) spread uniformly over ±20 %, on 1 thread
+   and on every core: wall times and the speed-up.
+
+Writes a Markdown summary to stdout and, with ``--json FILE``, the numbers with the machine.
+Run: ``.venv/bin/python benchmarks/compiled_simulation.py [--runs 1000] [--json out.json]``
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+import flexarm
+from flexarm.compiled_integrator import simulate_batch, simulate_compiled
+from flexarm.parameters import parameter_values
+
+T_FINAL = 1.2
+RTOL, ATOL = 1e-8, 1e-10
+TORQUE = flexarm.bang_bang((0.5, 0.1), ((0.25, 0.5), (0.3, 0.6)), smoothing=0.01)
+
+
+class CountingModel:
+    """A model whose ``accel_into`` counts its calls (everything else is the wrapped model's)."""
+
+    def __init__(self, model):
+        self._model, self.calls = model, 0
+
+    def __getattr__(self, name):
+        return getattr(self._model, name)
+
+    def accel_into(self, x, xd, tau, out):
+        self.calls += 1
+        self._model.accel_into(x, xd, tau, out)
+
+
+def median_time(function, repeat: int) -> float:
+    """Median wall time of ``repeat`` calls [s]."""
+    samples = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        function()
+        samples.append(time.perf_counter() - start)
+    return statistics.median(samples)
+
+
+def max_relative_error(result, ref) -> float:
+    """Largest error of x and xd, each coordinate relative to its largest value in `ref`."""
+    return float(max((np.abs(a - b).max(axis=0) / np.abs(b).max(axis=0)).max()
+                     for a, b in ((result.x, ref.x), (result.xd, ref.xd))))
+
+
+def manoeuvre(model, repeat: int) -> dict:
+    """Timings, errors and evaluation counts of the 1.2 s manoeuvre."""
+    ref = flexarm.simulate(model, TORQUE, T_FINAL, method="DOP853", rtol=1e-12, atol=1e-14)
+    runs = {"compiled DOPRI5": lambda: simulate_compiled(model, TORQUE, T_FINAL, rtol=RTOL, atol=ATOL),
+            "scipy DOP853": lambda: flexarm.simulate(model, TORQUE, T_FINAL, method="DOP853", rtol=RTOL,
+                                                     atol=ATOL),
+            "scipy RK45": lambda: flexarm.simulate(model, TORQUE, T_FINAL, method="RK45", rtol=RTOL,
+                                                   atol=ATOL)}
+    rows = {}
+    for name, run in runs.items():
+        rows[name] = {"median_s": median_time(run, repeat if name.startswith("compiled") else 5),
+                      "max_relative_error": max_relative_error(run(), ref)}
+    for name in ("DOP853", "RK45"):
+        counting = CountingModel(model)
+        flexarm.simulate(counting, TORQUE, T_FINAL, method=name, rtol=RTOL, atol=ATOL)
+        rows[f"scipy {name}"]["accelerations"] = counting.calls
+    return rows
+
+
+def batch(model, runs: int) -> dict:
+    """Wall time of `runs` simulations with motor masses over ±20 % on 1 thread and on every core."""
+    base = flexarm.default_robot()
+    factors = np.random.default_rng(5).uniform(0.8, 1.2, runs)
+    motor = base.links[0].tip_mass
+    robots = [replace(base, links=(replace(base.links[0], tip_mass=motor * f), *base.links[1:]))
+              for f in factors]
+    parameters = [parameter_values(robot, model.structure) for robot in robots]
+    cores = os.cpu_count() or 1
+    times, cpu, load = {}, {}, os.getloadavg()
+    for threads in sorted({1, cores}):
+        start, start_cpu = time.perf_counter(), time.process_time()
+        simulate_batch(model, parameters, TORQUE, T_FINAL, rtol=RTOL, atol=ATOL, threads=threads)
+        times[threads] = time.perf_counter() - start
+        cpu[threads] = time.process_time() - start_cpu
+    return {"runs": runs, "cores": cores, "seconds": times, "cpu_seconds": cpu,
+            "speedup": times[1] / times[cores], "load_average": load}
+
+
+def accel_cost(model, states: int = 10000) -> float:
+    """Seconds per acceleration in C (accel_batch over random states)."""
+    rng = np.random.default_rng(1)
+    x = 0.01 * rng.standard_normal((states, model.ndof))
+    xd = 0.1 * rng.standard_normal((states, model.ndof))
+    tau = 0.1 * rng.standard_normal((states, model.n_links))
+    return median_time(lambda: model.accel_batch(x, xd, tau), 7) / states
+
+
+def machine() -> dict:
+    cc = subprocess.run(["cc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("model name")), platform.processor())
+    import cffi
+    import scipy
+    return {"cpu": cpu, "cores": os.cpu_count(), "compiler": cc, "python": platform.python_version(),
+            "numpy": np.__version__, "scipy": scipy.__version__, "cffi": cffi.__version__}
+
+
+def markdown(rows: dict, batch_row: dict, accel_s: float) -> str:
+    compiled = rows["compiled DOPRI5"]["median_s"]
+    lines = ["| integrator | median ms | × compiled | max rel. error | accelerations |", "|---|---|---|---|---|"]
+    for name, row in rows.items():
+        lines.append(f"| {name} | {row['median_s'] * 1e3:.1f} | {row['median_s'] / compiled:.1f} "
+                     f"| {row['max_relative_error']:.1e} | {row.get('accelerations', '')} |")
+    lines.append(f"\nC acceleration: {accel_s * 1e6:.2f} µs per state.")
+    seconds = batch_row["seconds"]
+    cpu = batch_row["cpu_seconds"]
+    lines.append(f"\nBatch of {batch_row['runs']} runs (motor mass ±20 %): "
+                 + ", ".join(f"{t} thread{'s' * (t > 1)} {s:.2f} s wall ({cpu[t]:.2f} s CPU)"
+                             for t, s in seconds.items())
+                 + f"; speed-up {batch_row['speedup']:.2f} on {batch_row['cores']} cores "
+                 + "(load average at the start: {:.2f}, {:.2f}, {:.2f}).".format(*batch_row["load_average"]))
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=1000, help="simulations in the batch")
+    parser.add_argument("--repeat", type=int, default=21, help="timed repeats of the compiled run")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    model = flexarm.build()
+    rows = manoeuvre(model, args.repeat)
+    accel_s = accel_cost(model)
+    batch_row = batch(model, args.runs)
+    info = machine()
+    print(f"Machine: {info['cpu']}, {info['cores']} cores, {info['compiler']}; numpy {info['numpy']}, "
+          f"scipy {info['scipy']}, cffi {info['cffi']}\n")
+    print(markdown(rows, batch_row, accel_s))
+    if args.json:
+        args.json.write_text(json.dumps({"machine": info, "manoeuvre": rows, "accel_s": accel_s,
+                                         "batch": batch_row}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

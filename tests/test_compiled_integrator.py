@@ -1,0 +1,245 @@
+"""The compiled integrator (flexarm.compiled_integrator) against scipy driving the same model.
+
+The reference is :func:`flexarm.simulate` with scipy's DOP853 at rtol 1e-10 (an integrator we did
+not write, restarting at the jumps of a zero-order hold) on the paper's default arm. Beyond that:
+RK4's 4th-order convergence (which holds only if the steps land on the table's kinks and jumps),
+sampling that does not perturb the integration, failures carrying time, state and partial result,
+a batch over threads equal to sequential runs, and the GIL released during the C call.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import flexarm
+from flexarm import SimulationError, TorqueTable, bang_bang
+from flexarm.compiled_integrator import simulate_batch, simulate_compiled
+
+T_FINAL = 1.2
+RATE = 200.0
+TABLES = {
+    "smooth bang-bang": bang_bang((0.5, 0.1), ((0.25, 0.5), (0.3, 0.6)), smoothing=0.01),
+    # zero-order hold whose jumps fall between output samples and between RK4's steps of h
+    "off-grid bang-bang": bang_bang((0.5, 0.1), ((0.25123, 0.50311), (0.30071, 0.60137))),
+}
+
+
+@pytest.fixture(scope="module")
+def model(built_model):
+    return built_model(flexarm.default_robot())
+
+
+@pytest.fixture(scope="module")
+def reference(model):
+    """``reference(table_name)``: scipy DOP853 at rtol 1e-10, atol 1e-12, once per table."""
+    cache = {}
+
+    def run(name):
+        if name not in cache:
+            cache[name] = flexarm.simulate(model, TABLES[name], T_FINAL, method="DOP853", rtol=1e-10,
+                                           atol=1e-12, output_rate=RATE)
+        return cache[name]
+    return run
+
+
+def relative_error(result, ref):
+    """Largest error of x and xd, each coordinate relative to its largest value in `ref`."""
+    errors = [np.abs(a - b).max(axis=0) / np.abs(b).max(axis=0)
+              for a, b in ((result.x, ref.x), (result.xd, ref.xd))]
+    return float(np.max(errors))
+
+
+def assert_same_result(a, b):
+    for name in ("t", "x", "xd", "tau", "end_effector", "kinetic", "potential"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+@pytest.mark.parametrize("name", TABLES)
+def test_dopri5_matches_scipy_dop853(model, reference, name):
+    ref = reference(name)
+    result = simulate_compiled(model, TABLES[name], T_FINAL, rtol=1e-10, atol=1e-12, output_rate=RATE)
+    np.testing.assert_array_equal(result.t, ref.t)
+    assert relative_error(result, ref) < 1e-6
+    np.testing.assert_allclose(result.tau, ref.tau, rtol=1e-15, atol=1e-15)
+    energy_scale = np.abs(ref.kinetic).max() + np.abs(ref.potential).max()
+    np.testing.assert_allclose(result.kinetic, ref.kinetic, rtol=0, atol=1e-6 * energy_scale)
+    np.testing.assert_allclose(result.potential, ref.potential, rtol=0, atol=1e-6 * energy_scale)
+    np.testing.assert_allclose(result.end_effector, ref.end_effector, rtol=0, atol=1e-6)  # reach ~1 m
+
+
+@pytest.mark.parametrize("name", TABLES)
+def test_rk4_matches_scipy_dop853(model, reference, name):
+    """h = 12.5 us: RK4's error (~h^4) is then below 1e-6 also for the third modes' small amplitudes."""
+    result = simulate_compiled(model, TABLES[name], T_FINAL, method="rk4", h=1.25e-5, output_rate=RATE)
+    assert relative_error(result, reference(name)) < 1e-6
+
+
+@pytest.mark.parametrize("name", TABLES)
+def test_rk4_converges_at_fourth_order(model, reference, name):
+    """Halving h divides the error by 2^4; it would be O(h) if a step straddled a jump."""
+    ref = reference(name)
+    errors = [np.abs(simulate_compiled(model, TABLES[name], T_FINAL, method="rk4", h=h,
+                                       output_rate=RATE).x - ref.x).max() for h in (1e-4, 5e-5)]
+    assert 16 / 1.25 < errors[0] / errors[1] < 16 * 1.25, errors
+
+
+def test_samples_at_exact_times_do_not_perturb_the_steps(model):
+    table = TABLES["smooth bang-bang"]
+    coarse = simulate_compiled(model, table, T_FINAL, rtol=1e-10, atol=1e-12, output_rate=RATE)
+    fine = simulate_compiled(model, table, T_FINAL, rtol=1e-10, atol=1e-12, output_rate=5 * RATE)
+    np.testing.assert_array_equal(coarse.t, np.arange(241) / RATE)
+    np.testing.assert_array_equal(fine.x[::5], coarse.x)    # same steps, same dense output
+    np.testing.assert_array_equal(fine.xd[::5], coarse.xd)
+
+
+def test_dense_output_agrees_with_a_step_landing_on_the_sample(model):
+    table = TABLES["smooth bang-bang"]
+    full = simulate_compiled(model, table, T_FINAL, rtol=1e-10, atol=1e-12, output_rate=RATE)
+    k = 83                                                   # t = 0.415 s, mid-step in `full`
+    landed = simulate_compiled(model, table, k / RATE, rtol=1e-10, atol=1e-12, output_rate=RATE)
+    assert len(landed.t) == k + 1 and landed.t[-1] == k / RATE
+    scale = np.abs(full.x).max(axis=0)
+    assert (np.abs(landed.x[-1] - full.x[k]) / scale).max() < 1e-8
+
+
+def test_result_columns_are_the_models_functions_at_the_samples(model):
+    result = simulate_compiled(model, TABLES["smooth bang-bang"], 0.4, output_rate=RATE)
+    for k in range(0, len(result.t), 7):
+        x, xd = result.x[k], result.xd[k]
+        np.testing.assert_allclose((result.kinetic[k], result.potential[k]), model.energy(x, xd),
+                                   rtol=1e-14, atol=1e-15)
+        np.testing.assert_array_equal(result.end_effector[k], model.tip_positions(x)[-1])
+        np.testing.assert_array_equal(result.tau[k], TABLES["smooth bang-bang"](result.t[k]))
+
+
+def test_zoh_sample_at_a_jump_holds_the_new_value(model):
+    table = bang_bang((0.5, 0.1), ((0.25, 0.5), (0.3, 0.6)))          # jumps on the sample grid
+    result = simulate_compiled(model, table, 0.7, output_rate=RATE)
+    k = {t: i for i, t in enumerate(result.t.tolist())}
+    np.testing.assert_array_equal(result.tau[k[0.25]], [-0.5, 0.1])
+    np.testing.assert_array_equal(result.tau[k[0.3]], [-0.5, -0.1])
+    np.testing.assert_array_equal(result.tau[k[0.6]], [0.0, 0.0])
+
+
+def test_non_finite_acceleration_raises_with_time_state_and_partial_result(model):
+    table = TorqueTable([0.0, 0.5], [[0.5, 0.1], [8e307, 0.0]], interpolation="zoh")
+    with pytest.raises(SimulationError, match="non-finite") as info:
+        simulate_compiled(model, table, T_FINAL, output_rate=RATE)
+    error = info.value
+    assert error.t == 0.5 and error.partial.t[-1] == 0.5 and len(error.partial.t) == 101
+    np.testing.assert_array_equal(error.state, np.concatenate([error.partial.x[-1], error.partial.xd[-1]]))
+    with pytest.raises(SimulationError) as scipy_info:                 # scipy's run fails there too
+        flexarm.simulate(model, table, T_FINAL, output_rate=RATE)
+    scipy_partial = scipy_info.value.partial                       # it keeps the samples before t
+    assert scipy_info.value.t == 0.5 and len(scipy_partial.t) == 100
+    np.testing.assert_allclose(error.partial.x[:100], scipy_partial.x, rtol=0,
+                               atol=1e-6 * np.abs(scipy_partial.x).max())
+
+
+def test_too_many_steps_stops_where_the_full_run_passes(model):
+    table = TABLES["smooth bang-bang"]
+    full = simulate_compiled(model, table, T_FINAL, method="rk4", h=1e-4, output_rate=RATE)
+    with pytest.raises(SimulationError, match="max_steps = 1000 steps did not reach") as info:
+        simulate_compiled(model, table, T_FINAL, method="rk4", h=1e-4, max_steps=1000, output_rate=RATE)
+    error = info.value                                  # 20 sample intervals of 50 steps each
+    assert error.t == 0.1 and len(error.partial.t) == 21
+    np.testing.assert_array_equal(error.state, np.concatenate([full.x[20], full.xd[20]]))
+    np.testing.assert_array_equal(error.partial.x, full.x[:21])
+
+
+def test_step_size_below_minimum_raises(model):
+    with pytest.raises(SimulationError, match="step size fell below the minimum") as info:
+        simulate_compiled(model, TABLES["smooth bang-bang"], T_FINAL, rtol=1e-10, atol=1e-12,
+                          min_step=1e-3)
+    assert info.value.t == 0.0 and len(info.value.partial.t) == 1
+    np.testing.assert_array_equal(info.value.state, np.zeros(2 * model.ndof))
+
+
+def test_inertia_not_positive_definite_fails_only_its_run(model):
+    bad = model.parameters
+    bad[model.parameter_names.index("C1_1_1_1")] = -1.0       # a negative modal mass
+    runs = simulate_batch(model, [model.parameters, bad, model.parameters], TABLES["smooth bang-bang"],
+                          0.2, threads=2, on_failure="return")
+    assert isinstance(runs[1], SimulationError) and runs[1].t == 0.0
+    assert "run 1 of the batch" in str(runs[1]) and "not positive definite" in str(runs[1])
+    assert "row d1_1" in str(runs[1]) and len(runs[1].partial.t) == 1
+    alone = simulate_compiled(model, TABLES["smooth bang-bang"], 0.2)
+    assert_same_result(runs[0], alone)
+    assert_same_result(runs[2], alone)
+    with pytest.raises(SimulationError, match="run 1 of the batch"):
+        simulate_batch(model, [model.parameters, bad], TABLES["smooth bang-bang"], 0.2)
+
+
+def test_batch_equals_sequential_runs(model, rng):
+    base = flexarm.default_robot()
+    motor = base.links[0].tip_mass
+    robots = [replace(base, links=(replace(base.links[0], tip_mass=motor * f), base.links[1]))
+              for f in (0.8, 1.0, 1.2, 0.9, 1.1)]
+    tables = [TABLES["smooth bang-bang"], TABLES["off-grid bang-bang"]] * 2 + [TABLES["smooth bang-bang"]]
+    x0s = 0.01 * rng.standard_normal((5, model.ndof))
+    batch = simulate_batch(model, robots, tables, 0.3, x0s=x0s, threads=3)
+    for robot, table, x0, result in zip(robots, tables, x0s, batch):
+        assert_same_result(result, simulate_compiled(model.with_parameters(robot), table, 0.3, x0=x0))
+    assert not np.allclose(batch[0].x, batch[2].x)            # the parameters did reach the runs
+
+
+def test_simulate_dispatches_to_the_compiled_integrator(model):
+    table = TABLES["off-grid bang-bang"]
+    assert_same_result(flexarm.simulate(model, table, 0.2, integrator="compiled"),
+                       simulate_compiled(model, table, 0.2))
+    assert_same_result(flexarm.simulate(model, table, 0.2, integrator="compiled", method="rk4", h=1e-4),
+                       simulate_compiled(model, table, 0.2, method="rk4", h=1e-4))
+    with pytest.raises(TypeError, match="needs a TorqueTable"):
+        flexarm.simulate(model, lambda t, x, xd: [0.0, 0.0], 0.2, integrator="compiled")
+    with pytest.raises(ValueError, match="integrator must be 'scipy' or 'compiled'"):
+        flexarm.simulate(model, table, 0.2, integrator="fortran")
+
+
+def test_the_c_call_releases_the_gil(model):
+    """While a batch runs in C in another thread, this thread keeps running Python."""
+    stamps, done = [], threading.Event()
+
+    def work():
+        simulate_batch(model, [model.parameters] * 8, TABLES["smooth bang-bang"], T_FINAL, threads=1)
+        done.set()
+    worker = threading.Thread(target=work)
+    start = time.perf_counter()
+    worker.start()
+    while not done.is_set():
+        stamps.append(time.perf_counter())
+    worker.join()
+    duration = time.perf_counter() - start
+    assert np.diff([start] + stamps).max() < 0.5 * duration, "this thread stalled during the C call"
+
+
+@pytest.mark.parametrize("options, error, message", [
+    ({"method": "RK45"}, ValueError, r"method must be one of \('dopri5', 'rk4'\)"),
+    ({"method": "rk4"}, ValueError, "h must be a positive finite step"),
+    ({"h": 1e-4}, ValueError, "'dopri5' chooses its steps"),
+    ({"rtol": 0.0}, ValueError, "rtol must be positive"),
+    ({"atol": np.ones(3)}, ValueError, r"atol must be a finite number or an array of shape \(16,\)"),
+    ({"max_step": 0.0}, ValueError, "max_step must exceed min_step"),
+    ({"max_steps": 0}, ValueError, "max_steps must be a positive integer"),
+    ({"output_rate": -1.0}, ValueError, "output_rate must be a positive finite number"),
+    ({"x0": np.zeros(3)}, ValueError, r"x0 has shape \(3,\)"),
+])
+def test_bad_options_are_named(model, options, error, message):
+    with pytest.raises(error, match=message):
+        simulate_compiled(model, TABLES["smooth bang-bang"], 0.1, **options)
+
+
+def test_bad_tables_and_batches_are_named(model):
+    with pytest.raises(ValueError, match="starts at t = 0.1 s"):
+        simulate_compiled(model, TorqueTable([0.1, 0.2], [[0.0, 0.0], [1.0, 1.0]]), 0.3)
+    with pytest.raises(ValueError, match="gives 1 joint torques, the model has 2"):
+        simulate_compiled(model, flexarm.constant_torque([1.0]), 0.3)
+    with pytest.raises(ValueError, match=r"torque_tables: expected one TorqueTable or 2, got 3"):
+        simulate_batch(model, [model.parameters] * 2, [TABLES["smooth bang-bang"]] * 3, 0.1)
+    with pytest.raises(ValueError, match=r"robots_or_parameter_arrays\[0\]: expected a Robot"):
+        simulate_batch(model, [np.zeros(3)], TABLES["smooth bang-bang"], 0.1)
+    with pytest.raises(ValueError, match="threads must be a positive integer"):
+        simulate_batch(model, [model.parameters], TABLES["smooth bang-bang"], 0.1, threads=0)
