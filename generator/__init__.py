@@ -9,7 +9,7 @@ import time
 
 
 def generate_sources(structure, meta: dict, stats: dict | None = None, progress=None,
-                     statements_per_part: int = 1500):
+                     statements_per_part: int = 1500, jacobians: bool = False):
     """Derive, optimise and print the C sources of a model structure.
 
     Parameters
@@ -21,6 +21,8 @@ def generate_sources(structure, meta: dict, stats: dict | None = None, progress=
         Filled with ``derive``, ``optimise``, ``print`` seconds and ``op_count``.
     progress : callable(str), optional
         Told when each stage starts.
+    jacobians : bool
+        Also generate the analytic linearisation (``linearize``: d xdd/dx, d xdd/dxd, d xdd/dtau).
 
     Returns
     -------
@@ -28,7 +30,8 @@ def generate_sources(structure, meta: dict, stats: dict | None = None, progress=
     """
     from .c_printer import print_model
     from .derivation import derive
-    from .optimise import make_routines
+    from .jacobian import jacobian_derivation
+    from .optimise import make_routine, make_routines
 
     stats = {} if stats is None else stats
     report = progress or (lambda message: None)
@@ -38,6 +41,9 @@ def generate_sources(structure, meta: dict, stats: dict | None = None, progress=
     stats["derive"], clock = time.perf_counter() - clock, time.perf_counter()
     report("optimising expressions (common subexpressions)")
     routines = make_routines(derivation)
+    if jacobians:
+        report("differentiating for the linearisation (forward mode)")
+        routines["linearise"] = make_routine(jacobian_derivation(derivation), "linearise")
     stats["op_count"] = {name: routine.op_count for name, routine in routines.items()}
     stats["optimise"], clock = time.perf_counter() - clock, time.perf_counter()
     report("printing C")

@@ -25,12 +25,12 @@ from flexarm.structure import c_prefix
 
 from .optimise import Routine
 
-INPUT_ARRAYS = ("x", "xd", "tau", "p")
-ARGUMENT_DECLARATIONS = {"x": "const double *restrict x", "xd": "const double *restrict xd",
-                         "tau": "const double *restrict tau", "p": "const double *restrict p"}
+INPUT_ARRAYS = ("x", "xd", "xdd", "tau", "p")
+ARGUMENT_DECLARATIONS = {name: f"const double *restrict {name}" for name in INPUT_ARRAYS}
 OUTPUT_DECLARATIONS = {"dynamics": "double *restrict I, double *restrict Re",
                        "mass_matrix": "double *restrict I", "potential": "double *restrict V",
-                       "tips": "double *restrict tips"}
+                       "tips": "double *restrict tips",
+                       "linearise": "double *restrict drdx, double *restrict drdxd"}
 
 
 class ArrayPrinter(C99CodePrinter):
@@ -44,7 +44,7 @@ class ArrayPrinter(C99CodePrinter):
         if expr in self.slots:
             return self.slots[expr]
         name = expr.name
-        match = re.fullmatch(r"(x|xd|tau|p)_(\d+)", name)
+        match = re.fullmatch(r"(x|xd|xdd|tau|p)_(\d+)", name)
         return f"{match.group(1)}[{match.group(2)}]" if match else f"v_{name}"
 
     def _print_Pow(self, expr):
@@ -135,7 +135,13 @@ def _template(name: str) -> Template:
     return Template(resources.files("flexarm.templates").joinpath(name).read_text())
 
 
-def layout_comment(meta: dict) -> str:
+LINEARIZE_DOC = ("/* Linearisation: dxdd_dx, dxdd_dxd [ndof*ndof] and dxdd_dtau [ndof*nlinks], row-major\n"
+                 " * (row = acceleration, column = variable). Returns 0 or the failing pivot + 1. */\n")
+LINEARIZE_DECLARATION = ("int {prefix}linearize(const double *x, const double *xd, const double *tau, "
+                         "const double *p, double *dxdd_dx, double *dxdd_dxd, double *dxdd_dtau);")
+
+
+def layout_comment(meta: dict, linearise: bool = False) -> str:
     """Human-readable layout of every array, for the header's opening comment."""
     lines = [f" * x, xd  [{meta['ndof']}]: " + ", ".join(meta["coordinates"]),
              f" * tau     [{meta['n_links']}]: joint torques tau1..tau{meta['n_links']} [N m]",
@@ -144,6 +150,9 @@ def layout_comment(meta: dict) -> str:
              f" * Re      [{meta['ndof']}]: right-hand side of I xdd = Re",
              " * energy  [2]: kinetic, potential [J]",
              f" * tips    [{meta['n_links']}*3]: base-frame x, y, z of each link's deformed tip [m]"]
+    if linearise:
+        lines.append(f" * dxdd_dx, dxdd_dxd [{meta['ndof']}*{meta['ndof']}], dxdd_dtau [{meta['ndof']}*"
+                     f"{meta['n_links']}]: Jacobians of xdd, row-major")
     wrapped = []
     for line in lines:
         while len(line) > 100:
@@ -174,14 +183,21 @@ def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, fil
         parts, main, _ = print_routine(prefix, routine, statements_per_part)
         all_parts += parts
         mains.append(main)
+    linearise = routines.get("linearise")
     fields = dict(prefix=prefix, header_name=header_name, name=meta["name"], key=meta["key"],
                   version=meta["generator_version"], ndof=meta["ndof"], n_links=meta["n_links"],
-                  n_params=len(meta["parameters"]), layout=layout_comment(meta),
-                  guard=prefix.upper() + "H", part_declarations="\n".join(d for d, _ in all_parts))
+                  n_params=len(meta["parameters"]), layout=layout_comment(meta, linearise is not None),
+                  guard=prefix.upper() + "H", part_declarations="\n".join(d for d, _ in all_parts),
+                  joint_indices=", ".join(str(i) for i in meta["joint_indices"]),
+                  linearise_cdef=LINEARIZE_DECLARATION.format(prefix=prefix) if linearise else "",
+                  linearise_declarations=(LINEARIZE_DOC + LINEARIZE_DECLARATION.format(prefix=prefix) + "\n"
+                                          + _signature(prefix, linearise) + ";") if linearise else "")
     header = _template("model.h.tmpl").substitute(fields)
     cdef = _template("model.cdef.tmpl").substitute(fields)
     sources = [(prefix + "model.c", _template("model.c.tmpl").substitute(fields, routines="\n".join(mains))),
                (prefix + "integrator.c", _template("integrator.c.tmpl").substitute(fields))]
+    if linearise:
+        sources.append((prefix + "linearise.c", _template("linearise.c.tmpl").substitute(fields)))
     per_file = -(-len(all_parts) // files)
     for number in range(0, len(all_parts), per_file):
         body = "\n".join(d for _, d in all_parts[number:number + per_file])

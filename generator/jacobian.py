@@ -20,10 +20,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from .derivation import Derivation, _Recorder
-from .optimise import Routine, _dependency_order, _needed_assignments
-
-LINEARISE = (("x", "xd", "xdd", "tau", "p"), ("drdx", "drdxd"))
-"""The ``linearise`` routine: (input arrays it reads, outputs it writes), as in ``optimise.ROUTINES``."""
+from .optimise import Routine, make_routine
 
 
 @dataclass(frozen=True)
@@ -149,26 +146,5 @@ def jacobian_derivation(derivation: Derivation) -> Derivation:
 
 
 def linearise_routine(derivation: Derivation) -> Routine:
-    """The routine ``linearise`` (:data:`LINEARISE`): drdx and drdxd after pruning and one CSE pass.
-
-    Parameters
-    ----------
-    derivation : Derivation
-        From :func:`jacobian_derivation`.
-
-    Returns
-    -------
-    Routine
-        Reads x, xd, xdd, tau, p; writes ``drdx`` and ``drdxd``, shape (ndof*ndof,) each, row-major.
-    """
-    inputs, output_names = LINEARISE
-    missing = [name for name in output_names if name not in derivation.outputs]
-    if missing:
-        raise ValueError(f"derivation.outputs lacks {', '.join(missing)}: pass the result of jacobian_derivation")
-    outputs = [(out, k, e) for out in output_names for k, e in enumerate(derivation.outputs[out])]
-    assignments = _needed_assignments(derivation, [e for _, _, e in outputs])
-    exprs = [e for _, e in assignments] + [e for _, _, e in outputs]
-    replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("cse_linearise_", real=True))
-    statements = list(replacements) + [(s, e) for (s, _), e in zip(assignments, reduced)]
-    return Routine("linearise", inputs, tuple(_dependency_order(statements)),
-                   tuple((out, k, e) for (out, k, _), e in zip(outputs, reduced[len(assignments):])))
+    """The routine ``linearise`` of :data:`.optimise.ROUTINES` for a :func:`jacobian_derivation`."""
+    return make_routine(derivation, "linearise")

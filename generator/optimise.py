@@ -21,7 +21,10 @@ ROUTINES = {
     "mass_matrix": (("x", "p"), ("I",)),
     "potential": (("x", "p"), ("V",)),
     "tips": (("x", "p"), ("tips",)),
+    # from the Jacobian derivation (.jacobian): d(I xdd - Re)/dx and /dxd, row-major
+    "linearise": (("x", "xd", "xdd", "tau", "p"), ("drdx", "drdxd")),
 }
+BASE_ROUTINES = ("dynamics", "mass_matrix", "potential", "tips")
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,9 @@ def _dependency_order(definitions: list[tuple[sp.Symbol, sp.Expr]]) -> list[tupl
 def make_routine(derivation: Derivation, name: str) -> Routine:
     """One routine of :data:`ROUTINES`, after pruning and one CSE pass over all its outputs."""
     inputs, output_names = ROUTINES[name]
+    missing = [out for out in output_names if out not in derivation.outputs]
+    if missing:
+        raise ValueError(f"routine {name!r} needs the outputs {', '.join(missing)} the derivation lacks")
     outputs = [(out, k, e) for out in output_names for k, e in enumerate(derivation.outputs[out])]
     assignments = _needed_assignments(derivation, [e for _, _, e in outputs])
     exprs = [e for _, e in assignments] + [e for _, _, e in outputs]
@@ -94,5 +100,5 @@ def make_routine(derivation: Derivation, name: str) -> Routine:
 
 
 def make_routines(derivation: Derivation) -> dict[str, Routine]:
-    """All routines of :data:`ROUTINES` for one derivation."""
-    return {name: make_routine(derivation, name) for name in ROUTINES}
+    """The routines :data:`BASE_ROUTINES` of one derivation."""
+    return {name: make_routine(derivation, name) for name in BASE_ROUTINES}

@@ -18,7 +18,7 @@ from .optimise import Routine
 
 class _ArrayPrinter(PythonCodePrinter):
     def _print_Symbol(self, expr):
-        match = re.fullmatch(r"(x|xd|tau|p)_(\d+)", expr.name)
+        match = re.fullmatch(r"(x|xd|xdd|tau|p)_(\d+)", expr.name)
         return f"{match.group(1)}[{match.group(2)}]" if match else f"v_{expr.name}"
 
 

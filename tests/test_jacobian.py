@@ -57,16 +57,6 @@ def rigid_3link():
 ROBOTS = {"planar": planar_arm, "spatial": spatial_arm, "rigid_3link": rigid_3link}
 
 
-def with_xdd_in_p(routine: Routine, n_params: int) -> Routine:
-    """The routine reading xdd_k from p[n_params + k]: python_eval maps only x, xd, tau and p to arrays."""
-    xdd = {s: sp.Symbol(f"p_{n_params + int(s.name[4:])}", real=True)
-           for s in set().union(*(e.free_symbols for _, _, e in routine.outputs),
-                                *(e.free_symbols for _, e in routine.statements)) if s.name.startswith("xdd_")}
-    return Routine(routine.name, ("x", "xd", "tau", "p"),
-                   tuple((s, e.xreplace(xdd)) for s, e in routine.statements),
-                   tuple((o, k, e.xreplace(xdd)) for o, k, e in routine.outputs))
-
-
 def complex_function(routine: Routine):
     """The routine as python_function makes it, but evaluated with cmath on complex arrays."""
     namespace = {"math": cmath, "numpy": SimpleNamespace(zeros=lambda n: np.zeros(n, dtype=complex))}
@@ -84,7 +74,7 @@ class Case:
         self.p = parameter_values(robot)
         self.jacobian = jacobian_derivation(derivation)
         self.routine = linearise_routine(self.jacobian)
-        self.linearise = python_function(with_xdd_in_p(self.routine, len(self.p)))
+        self.linearise = python_function(self.routine)
         dynamics = make_routine(derivation, "dynamics")
         self.real_dynamics, self.complex_dynamics = python_function(dynamics), complex_function(dynamics)
 
@@ -101,7 +91,7 @@ class Case:
 
     def jacobians(self, x, xd, xdd, tau):
         """dr/dx and dr/dxd, shape (ndof, ndof) each, from the linearise routine."""
-        out = self.linearise(x, xd, tau, np.concatenate([self.p, xdd]))
+        out = self.linearise(x, xd, xdd, tau, self.p)
         return out["drdx"].reshape(self.ndof, self.ndof), out["drdxd"].reshape(self.ndof, self.ndof)
 
     def accel(self, x, xd, tau):
@@ -225,7 +215,7 @@ def test_bad_derivations_are_rejected_naming_the_problem(case):
         jacobian_derivation(clash)
     with pytest.raises(ValueError, match=r"derivation.outputs lacks I, Re"):
         jacobian_derivation(tips_only)
-    with pytest.raises(ValueError, match=r"derivation.outputs lacks drdx, drdxd: pass the result of"):
+    with pytest.raises(ValueError, match=r"routine .linearise. needs the outputs drdx, drdxd the derivation lacks"):
         linearise_routine(tips_only)
 
 

@@ -43,20 +43,21 @@ def _source_digest() -> str:
     return digest.hexdigest()
 
 
-def key_material(name: str, structure: Structure) -> dict:
+def key_material(name: str, structure: Structure, jacobians: bool = False) -> dict:
     """What identifies a model's generated code, before anything is generated."""
     return {"name": name, "structure": structure.as_dict(), "generator_version": __version__,
-            "generator_sources": _source_digest(), "statements_per_part": STATEMENTS_PER_PART}
+            "generator_sources": _source_digest(), "statements_per_part": STATEMENTS_PER_PART,
+            "jacobians": jacobians}
 
 
 def model_meta(name: str, structure: Structure, key: str) -> dict:
     return {"name": name, "key": key, "generator_version": __version__, "ndof": structure.ndof,
             "n_links": structure.n_links, "coordinates": list(structure.coordinates()),
-            "parameters": list(parameter_names(structure))}
+            "joint_indices": list(structure.joint_indices()), "parameters": list(parameter_names(structure))}
 
 
 def build(robot: Robot | None = None, *, build_dir: str | Path = "build",
-          options: CompilerOptions | None = None, progress=None) -> Model:
+          options: CompilerOptions | None = None, progress=None, jacobians: bool = False) -> Model:
     """Generate and compile the model of ``robot``, or load it from the cache.
 
     Parameters
@@ -69,18 +70,21 @@ def build(robot: Robot | None = None, *, build_dir: str | Path = "build",
         Compiler, flags and parallel jobs.
     progress : callable(str), optional
         Receives a line for every stage.
+    jacobians : bool, optional
+        Also generate the analytic linearisation (:meth:`Model.linearize`, and the Jacobian the
+        implicit integrators use); a separate build, since it multiplies the code size.
     """
     robot = default_robot() if robot is None else robot
     options = CompilerOptions() if options is None else options
     structure = structure_of(robot)
-    material = key_material(robot.name, structure)
+    material = key_material(robot.name, structure, jacobians)
     key = cache_key(material, options)
     stats: dict = {}
 
     def generate():
         from .generator import generate_sources
         sources = generate_sources(structure, model_meta(robot.name, structure, key), stats, progress,
-                                   STATEMENTS_PER_PART)
+                                   STATEMENTS_PER_PART, jacobians)
         stored = {"robot": robot_to_dict(robot), "op_count": stats["op_count"]}
         return dataclasses.replace(sources, data_files=((MODEL_FILE, json.dumps(stored, indent=1) + "\n"),))
 

@@ -33,6 +33,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--cc", default=None, help="C compiler (default: $CC or cc)")
     parser.add_argument("--fast-math", action="store_true",
                         help="compile with -ffast-math: faster long sums, different rounding (a separate build)")
+    parser.add_argument("--jacobians", action="store_true",
+                        help="also generate the analytic linearisation (model.linearize; a larger build)")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
     return parser
 
@@ -102,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         robot = _robot(args)
         options = _compiler_options(args)
-        model = build(robot, build_dir=args.out, options=options, progress=_progress(args.quiet))
+        model = build(robot, build_dir=args.out, options=options, progress=_progress(args.quiet),
+                      jacobians=args.jacobians)
     except (RobotDescriptionError, ValueError, CompilerError) as error:
         print(f"gen-arm: error: {error}", file=sys.stderr)
         return 2

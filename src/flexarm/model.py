@@ -157,6 +157,43 @@ class Model:
                 raise ModelEvaluationError(f"state {row} of the batch: {error}") from None
         return out
 
+    @property
+    def has_jacobians(self) -> bool:
+        """Whether the analytic linearisation was generated (``flexarm.build(..., jacobians=True)``)."""
+        return hasattr(self._lib, self._prefix + "linearize")
+
+    def accel_jacobians(self, x, xd, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Analytic d xdd/dx, d xdd/dxd (ndof, ndof) and d xdd/dtau (ndof, n_links) at one state."""
+        if not self.has_jacobians:
+            raise ModelEvaluationError(f"model {self.robot.name!r} was built without the linearisation: "
+                                       "build it with flexarm.build(robot, jacobians=True) or gen-arm --jacobians")
+        x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
+        tau = _as_vector(tau, self.n_links, "tau")
+        dx, dxd = np.empty((self.ndof, self.ndof)), np.empty((self.ndof, self.ndof))
+        dtau = np.empty((self.ndof, self.n_links))
+        status = self._c("linearize")(self._ptr(x), self._ptr(xd), self._ptr(tau), self._p_ptr, self._ptr(dx),
+                                      self._ptr(dxd), self._ptr(dtau))
+        if status:
+            raise ModelEvaluationError(self._not_positive_definite(status, x))
+        return dx, dxd, dtau
+
+    def linearize(self, x, xd, tau) -> tuple[np.ndarray, np.ndarray]:
+        """State-space matrices of y = [x, xd] about a state: dy/dt ~ A dy + B dtau.
+
+        Returns
+        -------
+        A : ndarray, shape (2 ndof, 2 ndof)
+            ``[[0, 1], [d xdd/dx, d xdd/dxd]]``.
+        B : ndarray, shape (2 ndof, n_links)
+            ``[[0], [d xdd/dtau]]``.
+        """
+        dx, dxd, dtau = self.accel_jacobians(x, xd, tau)
+        n = self.ndof
+        a, b = np.zeros((2 * n, 2 * n)), np.zeros((2 * n, self.n_links))
+        a[:n, n:] = np.eye(n)
+        a[n:, :n], a[n:, n:], b[n:] = dx, dxd, dtau
+        return a, b
+
     def inverse_dynamics(self, x, xd, xdd) -> np.ndarray:
         """Generalised forces I(x) xdd - Re(x, xd, 0): joint torques and modal residuals, shape (ndof,)."""
         x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")

@@ -116,7 +116,7 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method=None, rtol=1e-
     samples = _Samples(output_times(t_final, output_rate), len(y0))
     options = {"rtol": rtol, "atol": atol, "max_step": max_step}
     if method in IMPLICIT:
-        options["jac"] = dynamics.jacobian if jacobian is None else jacobian
+        options["jac"] = dynamics.jacobian_function() if jacobian is None else jacobian
     try:
         _integrate(METHODS[method], dynamics, y0, max(t_final, samples.t[-1]), samples, options)
     except _Failure as failure:
@@ -166,6 +166,23 @@ class Dynamics:
         if not math.isfinite(dy.dot(self._ones)):   # any inf or NaN (a dot is the cheapest check)
             raise _Failure(t, y, "the model returned a non-finite acceleration")
         return dy
+
+    def jacobian_function(self):
+        """The Jacobian the implicit methods get: analytic when the model has its linearisation and
+        the torques do not depend on the state, else :meth:`jacobian` (finite differences)."""
+        if getattr(self.model, "has_jacobians", False) and not self.torque.depends_on_state:
+            return self.analytic_jacobian
+        return self.jacobian
+
+    def analytic_jacobian(self, t, y):
+        """df/dy from the model's generated linearisation, ndarray shape (2 ndof, 2 ndof)."""
+        n = self.ndof
+        self.torque.into(t, y[:n], y[n:], self._tau)
+        try:
+            a, _ = self.model.linearize(y[:n], y[n:], self._tau)
+        except MODEL_ERRORS as exc:
+            raise _Failure(t, y, f"the model could not be evaluated: {exc}") from exc
+        return a
 
     def jacobian(self, t, y):
         """df/dy, ndarray shape (2 ndof, 2 ndof), at time `t` and state `y`.

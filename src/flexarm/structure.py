@@ -16,7 +16,7 @@ import math
 import re
 from dataclasses import dataclass
 
-from .robot import FAMILIES, Robot
+from .robot import Robot
 
 EXACT_TWISTS = {0.0: (1, 0), math.pi / 2: (0, 1), -math.pi / 2: (0, -1), math.pi: (-1, 0), -math.pi: (-1, 0)}
 """Twist angles whose (cos, sin) are exact structural constants."""
