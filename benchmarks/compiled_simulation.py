@@ -65,26 +65,26 @@ def max_relative_error(result, ref) -> float:
                      for a, b in ((result.x, ref.x), (result.xd, ref.xd))))
 
 
-def manoeuvre(model, repeat: int) -> dict:
-    """Timings, errors and evaluation counts of the 1.2 s manoeuvre."""
-    ref = flexarm.simulate(model, TORQUE, T_FINAL, method="DOP853", rtol=1e-12, atol=1e-14)
-    runs = {"compiled DOPRI5": lambda: simulate_compiled(model, TORQUE, T_FINAL, rtol=RTOL, atol=ATOL),
-            "scipy DOP853": lambda: flexarm.simulate(model, TORQUE, T_FINAL, method="DOP853", rtol=RTOL,
+def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5) -> dict:
+    """Timings, errors and evaluation counts of the 1.2 s manoeuvre under `torque` (a TorqueTable)."""
+    ref = flexarm.simulate(model, torque, T_FINAL, method="DOP853", rtol=1e-12, atol=1e-14)
+    runs = {"compiled DOPRI5": lambda: simulate_compiled(model, torque, T_FINAL, rtol=RTOL, atol=ATOL),
+            "scipy DOP853": lambda: flexarm.simulate(model, torque, T_FINAL, method="DOP853", rtol=RTOL,
                                                      atol=ATOL),
-            "scipy RK45": lambda: flexarm.simulate(model, TORQUE, T_FINAL, method="RK45", rtol=RTOL,
+            "scipy RK45": lambda: flexarm.simulate(model, torque, T_FINAL, method="RK45", rtol=RTOL,
                                                    atol=ATOL)}
     rows = {}
     for name, run in runs.items():
-        rows[name] = {"median_s": median_time(run, repeat if name.startswith("compiled") else 5),
+        rows[name] = {"median_s": median_time(run, repeat if name.startswith("compiled") else scipy_repeat),
                       "max_relative_error": max_relative_error(run(), ref)}
     for name in ("DOP853", "RK45"):
         counting = CountingModel(model)
-        flexarm.simulate(counting, TORQUE, T_FINAL, method=name, rtol=RTOL, atol=ATOL)
+        flexarm.simulate(counting, torque, T_FINAL, method=name, rtol=RTOL, atol=ATOL)
         rows[f"scipy {name}"]["accelerations"] = counting.calls
     return rows
 
 
-def batch(model, runs: int) -> dict:
+def batch(model, runs: int, torque=TORQUE) -> dict:
     """Wall time of `runs` simulations with motor masses over ±20 % on 1 thread and on every core."""
     base = flexarm.default_robot()
     factors = np.random.default_rng(5).uniform(0.8, 1.2, runs)
@@ -96,7 +96,7 @@ def batch(model, runs: int) -> dict:
     times, cpu, load = {}, {}, os.getloadavg()
     for threads in sorted({1, cores}):
         start, start_cpu = time.perf_counter(), time.process_time()
-        simulate_batch(model, parameters, TORQUE, T_FINAL, rtol=RTOL, atol=ATOL, threads=threads)
+        simulate_batch(model, parameters, torque, T_FINAL, rtol=RTOL, atol=ATOL, threads=threads)
         times[threads] = time.perf_counter() - start
         cpu[threads] = time.process_time() - start_cpu
     return {"runs": runs, "cores": cores, "seconds": times, "cpu_seconds": cpu,

@@ -54,27 +54,47 @@ def median_time(function, repeat: int, number: int) -> float:
     return statistics.median(samples)
 
 
-def evaluation(model, batch: int = 10000) -> dict:
-    rng = np.random.default_rng(1)
-    x = rng.normal(scale=0.3, size=(batch, model.ndof)) * 0.01
-    x[:, list(model.joint_indices)] = rng.uniform(-2, 2, size=(batch, model.n_links))
-    xd = rng.normal(size=(batch, model.ndof)) * 0.1
-    tau = rng.normal(size=(batch, model.n_links)) * 0.1
+def random_states(model, count: int, seed: int = 1):
+    """States to time: x, xd shape (count, ndof), tau shape (count, n_links); joint angles in ±2 rad."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(scale=0.3, size=(count, model.ndof)) * 0.01
+    x[:, list(model.joint_indices)] = rng.uniform(-2, 2, size=(count, model.n_links))
+    xd = rng.normal(size=(count, model.ndof)) * 0.1
+    tau = rng.normal(size=(count, model.n_links)) * 0.1
+    return x, xd, tau
+
+
+def evaluation(model, batch: int = 10000, repeat: int = 7) -> dict:
+    """Accel cost [µs]: per call from Python (``accel``, ``accel_into``) and per state of the C batch."""
+    x, xd, tau = random_states(model, batch)
     out = np.empty(model.ndof)
-    call = median_time(lambda: model.accel(x[0], xd[0], tau[0]), 7, 2000)
-    fast = median_time(lambda: model.accel_into(x[0], xd[0], tau[0], out), 7, 2000)
-    per_state = median_time(lambda: model.accel_batch(x, xd, tau), 7, 1) / batch
+    call = median_time(lambda: model.accel(x[0], xd[0], tau[0]), repeat, 2000)
+    fast = median_time(lambda: model.accel_into(x[0], xd[0], tau[0], out), repeat, 2000)
+    per_state = median_time(lambda: model.accel_batch(x, xd, tau), repeat, 1) / batch
     return {"accel_python_us": call * 1e6, "accel_into_python_us": fast * 1e6, "accel_batch_per_state_us": per_state * 1e6}
 
 
-def measure(name: str, robot, build_root: Path) -> dict:
+def build_timed(robot, build_root: Path):
+    """``flexarm.build(robot)`` into ``build_root`` and its wall time [s] (end to end)."""
+    start = time.perf_counter()
     model = flexarm.build(robot, build_dir=build_root)
+    return model, time.perf_counter() - start
+
+
+def row(name: str, model, end_to_end: float, repeat: int = 7) -> dict:
+    """The table row of a freshly built model: stage seconds, size and evaluation cost."""
     c_bytes = sum(p.stat().st_size for p in model.info.directory.iterdir()
                   if p.suffix in (".c", ".h") and not p.name.startswith("_flexarm_"))
-    row = {"case": name, "model": robot.name, "ndof": model.ndof, "ops": model.info.op_count,
-           "c_kib": c_bytes / 1024, **{k: model.info.timings.get(k) for k in ("derive", "optimise", "print", "compile")}}
-    row.update(evaluation(model))
-    return row
+    result = {"case": name, "model": model.robot.name, "ndof": model.ndof, "ops": model.info.op_count,
+              "c_kib": c_bytes / 1024, "end_to_end": end_to_end,
+              **{k: model.info.timings.get(k) for k in ("derive", "optimise", "print", "compile")}}
+    result.update(evaluation(model, repeat=repeat))
+    return result
+
+
+def measure(name: str, robot, build_root: Path, repeat: int = 7) -> dict:
+    """Build ``robot`` into ``build_root`` (nothing cached there) and make its row."""
+    return row(name, *build_timed(robot, build_root), repeat)
 
 
 def machine() -> dict:
