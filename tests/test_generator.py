@@ -141,3 +141,20 @@ def test_model_meta_lists_coordinates_in_model_order():
     assert meta["coordinates"] == ["q1", "d1_1", "d1_2", "q2", "d2_1", "d2_2"]
     sources = generate_sources(structure, meta)
     assert "q1, d1_1, d1_2, q2, d2_1, d2_2" in sources.header
+
+
+@pytest.mark.compiles
+def test_accel_from_many_threads_at_once_equals_sequential_calls(built_model):
+    """The per-call path copies into per-thread C buffers: concurrent calls must not mix them."""
+    from concurrent.futures import ThreadPoolExecutor
+    model = built_model(default_arm(2, 3))
+    rng = np.random.default_rng(6)
+    states = [(rng.normal(size=8) * 1e-3, rng.normal(size=8), rng.normal(size=2)) for _ in range(200)]
+    expected = [model.accel(*state) for state in states]
+    with ThreadPoolExecutor(4) as pool:
+        for _ in range(5):
+            results = list(pool.map(lambda state: model.accel(*state), states))
+            np.testing.assert_array_equal(np.array(results), np.array(expected))
+    strided = np.zeros(16)[::2]
+    np.testing.assert_array_equal(model.accel(strided, strided, [0.0, 0.0]),
+                                  model.accel(np.zeros(8), np.zeros(8), [0.0, 0.0]))

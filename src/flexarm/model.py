@@ -9,6 +9,7 @@ compiled code. SymPy is not imported here.
 """
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,6 +18,9 @@ import numpy as np
 from .parameters import parameter_values
 from .robot import Robot
 from .structure import Structure, parameter_names
+
+
+_FLOAT64 = np.dtype(np.float64)
 
 
 class ModelEvaluationError(ValueError):
@@ -32,6 +36,23 @@ class BuildInfo:
     compiled: bool
     timings: dict = field(default_factory=dict)
     op_count: int | None = None
+
+
+class _CallBuffers:
+    """C arrays that one thread's per-call :meth:`Model.accel` copies into: a copy (memmove) costs
+    less than wrapping each numpy argument for cffi."""
+
+    def __init__(self, ffi, ndof: int, n_links: int):
+        self._move, self._vector_bytes, self._tau_bytes = ffi.memmove, 8 * ndof, 8 * n_links
+        self.x, self.xd = ffi.new(f"double[{ndof}]"), ffi.new(f"double[{ndof}]")
+        self.tau, self.out = ffi.new(f"double[{n_links}]"), ffi.new(f"double[{ndof}]")
+        self.out_view = np.frombuffer(ffi.buffer(self.out), dtype=float)
+
+    def load(self, x: np.ndarray, xd: np.ndarray, tau: np.ndarray) -> None:
+        """Copy the arguments in; ValueError when one is not C-contiguous."""
+        self._move(self.x, x, self._vector_bytes)
+        self._move(self.xd, xd, self._vector_bytes)
+        self._move(self.tau, tau, self._tau_bytes)
 
 
 def _as_vector(value, length: int, name: str) -> np.ndarray:
@@ -79,6 +100,7 @@ class Model:
         self._p_ptr = ffi.from_buffer("double[]", self._p)
         self._accel = self._c("accel")
         self._accel_shapes = ((self.ndof,), (self.ndof,), (self.n_links,))
+        self._local = threading.local()
 
     def _mode_per_coordinate(self):
         for link in self.structure.links:
@@ -117,14 +139,34 @@ class Model:
 
     def accel(self, x, xd, tau) -> np.ndarray:
         """Accelerations solving I(x) xdd = Re(x, xd, tau), shape (ndof,)."""
-        x = np.ascontiguousarray(x, dtype=float)    # inlined checks: this is the per-call hot path
-        xd = np.ascontiguousarray(xd, dtype=float)
-        tau = np.ascontiguousarray(tau, dtype=float)
-        if (x.shape, xd.shape, tau.shape) != self._accel_shapes:
-            _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd"), _as_vector(tau, self.n_links, "tau")
-        out = np.empty(self.ndof)
-        self.accel_into(x, xd, tau, out)
-        return out
+        if not self._exact_vectors(x, xd, tau):   # convert, or say which argument is wrong
+            x, xd, tau = (_as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd"),
+                          _as_vector(tau, self.n_links, "tau"))
+        buffers = self._thread_buffers()
+        try:
+            buffers.load(x, xd, tau)
+        except ValueError:   # a strided view: copy it first
+            buffers.load(*(np.ascontiguousarray(a) for a in (x, xd, tau)))
+        status = self._accel(buffers.x, buffers.xd, buffers.tau, self._p_ptr, buffers.out)
+        if status:
+            raise ModelEvaluationError(self._not_positive_definite(status, x))
+        return buffers.out_view.copy()
+
+    def _exact_vectors(self, x, xd, tau) -> bool:
+        """Whether the arguments are float64 arrays of the model's vector shapes (the fast path)."""
+        try:
+            return (x.dtype is _FLOAT64 and xd.dtype is _FLOAT64 and tau.dtype is _FLOAT64
+                    and (x.shape, xd.shape, tau.shape) == self._accel_shapes)
+        except AttributeError:   # not arrays
+            return False
+
+    def _thread_buffers(self) -> "_CallBuffers":
+        """This thread's C buffers for :meth:`accel` (the C code runs without the GIL)."""
+        try:
+            return self._local.buffers
+        except AttributeError:
+            self._local.buffers = _CallBuffers(self._ffi, self.ndof, self.n_links)
+            return self._local.buffers
 
     def accel_into(self, x: np.ndarray, xd: np.ndarray, tau: np.ndarray, out: np.ndarray) -> None:
         """Fast path of :meth:`accel`: contiguous float64 arrays of the right sizes, no checks."""
