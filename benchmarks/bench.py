@@ -422,7 +422,7 @@ def machine_speedup(tasks: int = 8, size: int = 64 * 2**20) -> float:
 
 
 def simulation_section(settings: dict, build_dir: Path) -> dict:
-    """The 1.2 s manoeuvre at rtol 1e-8 (compiled DOPRI5, scipy DOP853 and RK45), the batch, Exudyn."""
+    """The 1.2 s manoeuvre at rtol 1e-8 (compiled DOP853 and DOPRI5, scipy DOP853 and RK45), the batch, Exudyn."""
     model = flexarm.build(build_dir=build_dir)
     rows = compiled_simulation.manoeuvre(model, settings["sim_repeat"], PAPER_TORQUE, settings["scipy_repeat"])
     batch = compiled_simulation.batch(model, settings["batch_runs"], PAPER_TORQUE)
@@ -504,7 +504,7 @@ def evaluation_targets(evaluation: dict) -> list[dict]:
 def simulation_targets(simulation: dict) -> list[dict]:
     """Manoeuvre < 5 ms compiled and >= 20x faster than solve_ivp; the batch scales with the cores."""
     rows, batch = simulation["manoeuvre"], simulation["batch"]
-    compiled, scipy_s = rows["compiled DOPRI5"]["median_s"], rows["scipy DOP853"]["median_s"]
+    compiled, scipy_s = rows["compiled DOP853"]["median_s"], rows["scipy DOP853"]["median_s"]
     cores, speedup, wall = batch["cores"], batch["speedup"], batch["seconds"]
     return [target("1.2 s manoeuvre, compiled: < 5 ms", f"{compiled * 1e3:.2f} ms", compiled / 5e-3,
                    "measured / 5 ms", compiled < 5e-3),
@@ -596,10 +596,10 @@ def evaluation_markdown(evaluation: dict) -> str:
 
 def simulation_markdown(simulation: dict) -> str:
     rows, batch, exu = simulation["manoeuvre"], simulation["batch"], simulation["exudyn"]
-    compiled = rows["compiled DOPRI5"]["median_s"]
+    compiled = rows["compiled DOP853"]["median_s"]
     body = [[name, f"{r['median_s'] * 1e3:.2f}", f"{r['median_s'] / compiled:.1f}",
              f"{r['max_relative_error']:.1e}", r.get("accelerations", "")] for name, r in rows.items()]
-    body[0][0] = "compiled DOPRI5 (= flexarm.simulate(integrator=\"compiled\"))"
+    body[0][0] = "compiled DOP853 (= flexarm.simulate(integrator=\"compiled\"))"
     body += exudyn_table_rows(exu, compiled)
     text = table(["simulation of 1.2 s", "median ms", "× compiled", "max rel. error vs DOP853 rtol 1e-12",
                   "accelerations"], body) + "\n\n" + exudyn_note(exu)
@@ -618,7 +618,7 @@ def exudyn_table_rows(exu: dict, compiled: float) -> list[list]:
     if exu["status"] != "run":
         return [["Exudyn", "", "", "", "not run (see below)"]]
     ours, theirs = exu["comparable_compiled_median_s"], exu["exudyn_median_s"]
-    return [[f"compiled DOPRI5, {exu['comparable_model']} (Exudyn's comparable arm)", f"{ours * 1e3:.2f}",
+    return [[f"compiled, {exu['comparable_model']} (Exudyn's comparable arm)", f"{ours * 1e3:.2f}",
              f"{ours / compiled:.1f}", "", ""],
             [f"Exudyn {exu['n_elements']} Cable2D/link, generalised-α h = {exu['step']:g} s (SolveDynamic)",
              f"{theirs * 1e3:.2f}", f"{theirs / compiled:.1f}", "", ""]]

@@ -2,12 +2,12 @@
 
 1. The default arm under the smoothed bang–bang torques (peaks 0.5 and 0.1 N m, switch times
    (0.25, 0.5) and (0.3, 0.6) s, ramps of 0.01 s) over 1.2 s at rtol 1e-8, atol 1e-10, 200 Hz output:
-   median wall time of the compiled DOPRI5 against :func:`flexarm.simulate` driving the same compiled
-   model through scipy (DOP853, the default, and RK45, the same Dormand–Prince pair as DOPRI5), with
-   each one's largest error against a DOP853 run at rtol 1e-12 and the number of accelerations scipy
-   evaluated (a model wrapper counts them).
-2. A batch of runs with the motor mass (link 1's tip mass) spread uniformly over ±20 %, on 1 thread
-   and on every core: wall times and the speed-up.
+   median wall time of the compiled DOP853 (the default) and DOPRI5 against :func:`flexarm.simulate`
+   driving the same compiled model through scipy (DOP853, the same pair as the compiled DOP853, and
+   RK45, the same as DOPRI5), with each one's largest error against a DOP853 run at rtol 1e-12 and
+   the number of accelerations scipy evaluated (a model wrapper counts them).
+2. A batch of runs (compiled DOP853) with the motor mass (link 1's tip mass) spread uniformly over
+   ±20 %, on 1 thread and on every core: wall times and the speed-up.
 
 Writes a Markdown summary to stdout and, with ``--json FILE``, the numbers with the machine.
 Run: ``.venv/bin/python benchmarks/compiled_simulation.py [--runs 1000] [--json out.json]``
@@ -68,7 +68,10 @@ def max_relative_error(result, ref) -> float:
 def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5) -> dict:
     """Timings, errors and evaluation counts of the 1.2 s manoeuvre under `torque` (a TorqueTable)."""
     ref = flexarm.simulate(model, torque, T_FINAL, method="DOP853", rtol=1e-12, atol=1e-14)
-    runs = {"compiled DOPRI5": lambda: simulate_compiled(model, torque, T_FINAL, rtol=RTOL, atol=ATOL),
+    runs = {"compiled DOP853": lambda: simulate_compiled(model, torque, T_FINAL, method="dop853", rtol=RTOL,
+                                                         atol=ATOL),
+            "compiled DOPRI5": lambda: simulate_compiled(model, torque, T_FINAL, method="dopri5", rtol=RTOL,
+                                                         atol=ATOL),
             "scipy DOP853": lambda: flexarm.simulate(model, torque, T_FINAL, method="DOP853", rtol=RTOL,
                                                      atol=ATOL),
             "scipy RK45": lambda: flexarm.simulate(model, torque, T_FINAL, method="RK45", rtol=RTOL,
@@ -123,7 +126,7 @@ def machine() -> dict:
 
 
 def markdown(rows: dict, batch_row: dict, accel_s: float) -> str:
-    compiled = rows["compiled DOPRI5"]["median_s"]
+    compiled = rows["compiled DOP853"]["median_s"]
     lines = ["| integrator | median ms | × compiled | max rel. error | accelerations |", "|---|---|---|---|---|"]
     for name, row in rows.items():
         lines.append(f"| {name} | {row['median_s'] * 1e3:.1f} | {row['median_s'] / compiled:.1f} "

@@ -1,10 +1,11 @@
 """The compiled integrator (flexarm.compiled_integrator) against scipy driving the same model.
 
 The reference is :func:`flexarm.simulate` with scipy's DOP853 at rtol 1e-10 (an integrator we did
-not write, restarting at the jumps of a zero-order hold) on the paper's default arm. Beyond that:
-RK4's 4th-order convergence (which holds only if the steps land on the table's kinks and jumps),
-sampling that does not perturb the integration, failures carrying time, state and partial result,
-a batch over threads equal to sequential runs, and the GIL released during the C call.
+not write, restarting at the jumps of a zero-order hold) on the paper's default arm; the compiled
+DOP853, the same method, also needs scipy's number of accelerations. Beyond that: RK4's 4th-order
+convergence (which holds only if the steps land on the table's kinks and jumps), sampling that does
+not perturb the integration, failures carrying time, state and partial result, a batch over threads
+equal to sequential runs, and the GIL released during the C call.
 """
 from __future__ import annotations
 
@@ -17,7 +18,9 @@ import pytest
 
 import flexarm
 from flexarm import SimulationError, TorqueTable, bang_bang
+from flexarm import compiled_integrator
 from flexarm.compiled_integrator import simulate_batch, simulate_compiled
+from flexarm.simulate import output_times
 
 T_FINAL = 1.2
 RATE = 200.0
@@ -26,6 +29,21 @@ TABLES = {
     # zero-order hold whose jumps fall between output samples and between RK4's steps of h
     "off-grid bang-bang": bang_bang((0.5, 0.1), ((0.25123, 0.50311), (0.30071, 0.60137))),
 }
+PAIRS = ("dopri5", "dop853")
+
+
+class CountingModel:
+    """A model whose ``accel_into`` counts its calls (everything else is the wrapped model's)."""
+
+    def __init__(self, model):
+        self._model, self.calls = model, 0
+
+    def __getattr__(self, name):
+        return getattr(self._model, name)
+
+    def accel_into(self, x, xd, tau, out):
+        self.calls += 1
+        self._model.accel_into(x, xd, tau, out)
 
 
 @pytest.fixture(scope="module")
@@ -35,15 +53,37 @@ def model(built_model):
 
 @pytest.fixture(scope="module")
 def reference(model):
-    """``reference(table_name)``: scipy DOP853 at rtol 1e-10, atol 1e-12, once per table."""
+    """``reference(table_name)``: scipy DOP853 at rtol 1e-10, atol 1e-12, once per table; its number
+    of accelerations is ``reference.calls[table_name]``."""
     cache = {}
 
     def run(name):
         if name not in cache:
-            cache[name] = flexarm.simulate(model, TABLES[name], T_FINAL, method="DOP853", rtol=1e-10,
+            counting = CountingModel(model)
+            cache[name] = flexarm.simulate(counting, TABLES[name], T_FINAL, method="DOP853", rtol=1e-10,
                                            atol=1e-12, output_rate=RATE)
+            run.calls[name] = counting.calls
         return cache[name]
+    run.calls = {}
     return run
+
+
+def c_report(model, table, method, rtol, atol):
+    """The C report (steps, rejections, accelerations) of one compiled run over T_FINAL."""
+    ffi, times = model._ffi, output_times(T_FINAL, RATE)
+    options = compiled_integrator._options(model, method, times, T_FINAL, None, np.inf, 0.0,
+                                           compiled_integrator.MAX_STEPS, RATE)
+    _, knot_times, knot_values, zoh = compiled_integrator._knot_arrays([table])
+    rtol, atol = compiled_integrator._tolerances(rtol, atol, 2 * model.ndof)
+    samples = np.zeros((len(times), compiled_integrator._c(model, "SAMPLE_WIDTH")))
+    report = ffi.new(f"{model._prefix}sim_report *")
+    p, y0, times, values, rtol, atol, samples = [
+        ffi.from_buffer("double[]", a) for a in (model.parameters, np.zeros(2 * model.ndof), knot_times,
+                                                 knot_values, rtol, atol, samples)]
+    status = compiled_integrator._c(model, "simulate")(p, y0, len(knot_times), times, values, int(zoh[0]),
+                                                        rtol, atol, options, samples, report)
+    assert status == 0
+    return report
 
 
 def relative_error(result, ref):
@@ -58,10 +98,12 @@ def assert_same_result(a, b):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
 
 
+@pytest.mark.parametrize("method", PAIRS)
 @pytest.mark.parametrize("name", TABLES)
-def test_dopri5_matches_scipy_dop853(model, reference, name):
+def test_embedded_pair_matches_scipy_dop853(model, reference, name, method):
     ref = reference(name)
-    result = simulate_compiled(model, TABLES[name], T_FINAL, rtol=1e-10, atol=1e-12, output_rate=RATE)
+    result = simulate_compiled(model, TABLES[name], T_FINAL, method=method, rtol=1e-10, atol=1e-12,
+                               output_rate=RATE)
     np.testing.assert_array_equal(result.t, ref.t)
     assert relative_error(result, ref) < 1e-6
     np.testing.assert_allclose(result.tau, ref.tau, rtol=1e-15, atol=1e-15)
@@ -69,6 +111,29 @@ def test_dopri5_matches_scipy_dop853(model, reference, name):
     np.testing.assert_allclose(result.kinetic, ref.kinetic, rtol=0, atol=1e-6 * energy_scale)
     np.testing.assert_allclose(result.potential, ref.potential, rtol=0, atol=1e-6 * energy_scale)
     np.testing.assert_allclose(result.end_effector, ref.end_effector, rtol=0, atol=1e-6)  # reach ~1 m
+
+
+@pytest.mark.parametrize("name", TABLES)
+def test_dop853_needs_scipys_number_of_accelerations(model, reference, name):
+    """Same pair, control and initial step; scipy restarts (a new initial step) at every knot of the
+    table, the C loop carries its step size over the knots. Measured: 48641 vs 50882 (smooth), 60063
+    vs 63982 (off-grid); DOPRI5 needs 127613 and 177828."""
+    reference(name)
+    report = c_report(model, TABLES[name], "dop853", 1e-10, 1e-12)
+    assert abs(report.n_evaluations / reference.calls[name] - 1.0) < 0.15, \
+        (report.n_evaluations, reference.calls[name])
+    assert report.n_evaluations < 0.5 * c_report(model, TABLES[name], "dopri5", 1e-10, 1e-12).n_evaluations
+
+
+def test_dop853_takes_scipys_steps_without_knots(model):
+    """Under a constant torque (one segment, no restart) the two run the same algorithm: measured
+    23687 accelerations in C (1545 steps, 369 rejected) against scipy's 23690."""
+    table = flexarm.constant_torque([0.5, 0.1])
+    counting = CountingModel(model)
+    flexarm.simulate(counting, table, T_FINAL, method="DOP853", rtol=1e-8, atol=1e-10, output_rate=RATE)
+    report = c_report(model, table, "dop853", 1e-8, 1e-10)
+    assert abs(report.n_evaluations - counting.calls) <= 1e-3 * counting.calls, \
+        (report.n_evaluations, counting.calls)
 
 
 @pytest.mark.parametrize("name", TABLES)
@@ -87,20 +152,26 @@ def test_rk4_converges_at_fourth_order(model, reference, name):
     assert 16 / 1.25 < errors[0] / errors[1] < 16 * 1.25, errors
 
 
-def test_samples_at_exact_times_do_not_perturb_the_steps(model):
+@pytest.mark.parametrize("method", PAIRS)
+def test_samples_at_exact_times_do_not_perturb_the_steps(model, method):
     table = TABLES["smooth bang-bang"]
-    coarse = simulate_compiled(model, table, T_FINAL, rtol=1e-10, atol=1e-12, output_rate=RATE)
-    fine = simulate_compiled(model, table, T_FINAL, rtol=1e-10, atol=1e-12, output_rate=5 * RATE)
+    coarse = simulate_compiled(model, table, T_FINAL, method=method, rtol=1e-10, atol=1e-12,
+                               output_rate=RATE)
+    fine = simulate_compiled(model, table, T_FINAL, method=method, rtol=1e-10, atol=1e-12,
+                             output_rate=5 * RATE)
     np.testing.assert_array_equal(coarse.t, np.arange(241) / RATE)
     np.testing.assert_array_equal(fine.x[::5], coarse.x)    # same steps, same dense output
     np.testing.assert_array_equal(fine.xd[::5], coarse.xd)
 
 
-def test_dense_output_agrees_with_a_step_landing_on_the_sample(model):
+@pytest.mark.parametrize("method", PAIRS)
+def test_dense_output_agrees_with_a_step_landing_on_the_sample(model, method):
     table = TABLES["smooth bang-bang"]
-    full = simulate_compiled(model, table, T_FINAL, rtol=1e-10, atol=1e-12, output_rate=RATE)
+    full = simulate_compiled(model, table, T_FINAL, method=method, rtol=1e-10, atol=1e-12,
+                             output_rate=RATE)
     k = 83                                                   # t = 0.415 s, mid-step in `full`
-    landed = simulate_compiled(model, table, k / RATE, rtol=1e-10, atol=1e-12, output_rate=RATE)
+    landed = simulate_compiled(model, table, k / RATE, method=method, rtol=1e-10, atol=1e-12,
+                               output_rate=RATE)
     assert len(landed.t) == k + 1 and landed.t[-1] == k / RATE
     scale = np.abs(full.x).max(axis=0)
     assert (np.abs(landed.x[-1] - full.x[k]) / scale).max() < 1e-8
@@ -125,10 +196,11 @@ def test_zoh_sample_at_a_jump_holds_the_new_value(model):
     np.testing.assert_array_equal(result.tau[k[0.6]], [0.0, 0.0])
 
 
-def test_non_finite_acceleration_raises_with_time_state_and_partial_result(model):
+@pytest.mark.parametrize("method", PAIRS)
+def test_non_finite_acceleration_raises_with_time_state_and_partial_result(model, method):
     table = TorqueTable([0.0, 0.5], [[0.5, 0.1], [8e307, 0.0]], interpolation="zoh")
     with pytest.raises(SimulationError, match="non-finite") as info:
-        simulate_compiled(model, table, T_FINAL, output_rate=RATE)
+        simulate_compiled(model, table, T_FINAL, method=method, output_rate=RATE)
     error = info.value
     assert error.t == 0.5 and error.partial.t[-1] == 0.5 and len(error.partial.t) == 101
     np.testing.assert_array_equal(error.state, np.concatenate([error.partial.x[-1], error.partial.xd[-1]]))
@@ -151,10 +223,22 @@ def test_too_many_steps_stops_where_the_full_run_passes(model):
     np.testing.assert_array_equal(error.partial.x, full.x[:21])
 
 
-def test_step_size_below_minimum_raises(model):
-    with pytest.raises(SimulationError, match="step size fell below the minimum") as info:
-        simulate_compiled(model, TABLES["smooth bang-bang"], T_FINAL, rtol=1e-10, atol=1e-12,
-                          min_step=1e-3)
+def test_dop853_too_many_steps_stops_where_the_full_run_passes(model):
+    table = TABLES["smooth bang-bang"]
+    full = simulate_compiled(model, table, T_FINAL, method="dop853", output_rate=RATE)
+    with pytest.raises(SimulationError, match="max_steps = 300 steps did not reach") as info:
+        simulate_compiled(model, table, T_FINAL, method="dop853", max_steps=300, output_rate=RATE)
+    partial = info.value.partial
+    assert 0.0 < info.value.t < T_FINAL and 1 < len(partial.t) < len(full.t)
+    assert partial.t[-1] <= info.value.t < partial.t[-1] + 1 / RATE
+    np.testing.assert_array_equal(partial.x, full.x[:len(partial.t)])
+
+
+@pytest.mark.parametrize("method", PAIRS)
+def test_step_size_below_minimum_raises(model, method):
+    with pytest.raises(SimulationError, match=f"the {method} step size fell below the minimum") as info:
+        simulate_compiled(model, TABLES["smooth bang-bang"], T_FINAL, method=method, rtol=1e-10,
+                          atol=1e-12, min_step=1e-3)
     assert info.value.t == 0.0 and len(info.value.partial.t) == 1
     np.testing.assert_array_equal(info.value.state, np.zeros(2 * model.ndof))
 
@@ -189,8 +273,10 @@ def test_batch_equals_sequential_runs(model, rng):
 
 def test_simulate_dispatches_to_the_compiled_integrator(model):
     table = TABLES["off-grid bang-bang"]
-    assert_same_result(flexarm.simulate(model, table, 0.2, integrator="compiled"),
+    assert_same_result(flexarm.simulate(model, table, 0.2, integrator="compiled", method="dop853"),
                        simulate_compiled(model, table, 0.2))
+    assert_same_result(flexarm.simulate(model, table, 0.2, integrator="compiled", method="dopri5"),
+                       simulate_compiled(model, table, 0.2, method="dopri5"))
     assert_same_result(flexarm.simulate(model, table, 0.2, integrator="compiled", method="rk4", h=1e-4),
                        simulate_compiled(model, table, 0.2, method="rk4", h=1e-4))
     with pytest.raises(TypeError, match="needs a TorqueTable"):
@@ -217,9 +303,10 @@ def test_the_c_call_releases_the_gil(model):
 
 
 @pytest.mark.parametrize("options, error, message", [
-    ({"method": "RK45"}, ValueError, r"method must be one of \('dopri5', 'rk4'\)"),
+    ({"method": "RK45"}, ValueError, r"method must be one of \('dopri5', 'dop853', 'rk4'\)"),
     ({"method": "rk4"}, ValueError, "h must be a positive finite step"),
-    ({"h": 1e-4}, ValueError, "'dopri5' chooses its steps"),
+    ({"h": 1e-4}, ValueError, "'dop853' chooses its steps"),
+    ({"h": 1e-4, "method": "dopri5"}, ValueError, "'dopri5' chooses its steps"),
     ({"rtol": 0.0}, ValueError, "rtol must be positive"),
     ({"atol": np.ones(3)}, ValueError, r"atol must be a finite number or an array of shape \(16,\)"),
     ({"max_step": 0.0}, ValueError, "max_step must exceed min_step"),

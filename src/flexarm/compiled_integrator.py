@@ -7,10 +7,12 @@ Out: a :class:`~flexarm.results.SimulationResult` sampled at exactly the output 
 the table, the accelerations, the energies and the end effector, and writes the sample rows; this
 module checks the inputs, lays them out as flat arrays, splits a batch over threads (cffi releases the
 GIL during a C call) and turns a failure status into a :class:`~flexarm.simulate.SimulationError`
-carrying the time, the state and the samples written before it. Methods (:data:`METHODS`): "dopri5",
-the embedded Dormand–Prince 5(4) pair with scipy's RK45 error norm and step-size control and 4th-order
-dense output, and "rk4", the classical Runge–Kutta method with steps of at most ``h``. Every step lies
-between two knots of the torque table, so neither a jump nor a kink of the table is stepped over.
+carrying the time, the state and the samples written before it. Methods (:data:`METHODS`): "dop853"
+(the default), the Dormand–Prince 8(5,3) pair with scipy's DOP853 error norm, step-size control and
+7th-order dense output; "dopri5", the Dormand–Prince 5(4) pair with scipy's RK45 error norm and
+step-size control and 4th-order dense output; and "rk4", the classical Runge–Kutta method with steps
+of at most ``h``. Every step lies between two knots of the torque table, so neither a jump nor a kink
+of the table is stepped over.
 """
 from __future__ import annotations
 
@@ -25,14 +27,14 @@ from .robot import Robot
 from .simulate import SimulationError, _Failure, _failure_message, _initial_state, output_times
 from .torques import TorqueTable
 
-METHODS = {"dopri5": "SIM_DOPRI5", "rk4": "SIM_RK4"}
+METHODS = {"dopri5": "SIM_DOPRI5", "dop853": "SIM_DOP853", "rk4": "SIM_RK4"}
 """The compiled methods by name, and the C constant selecting each."""
 
 MAX_STEPS = 10_000_000
 """Default limit on the number of steps of one run."""
 
 
-def simulate_compiled(model, torque_table, t_final, *, x0=None, xd0=None, method="dopri5", rtol=1e-8,
+def simulate_compiled(model, torque_table, t_final, *, x0=None, xd0=None, method="dop853", rtol=1e-8,
                       atol=1e-10, h=None, max_step=np.inf, min_step=0.0, max_steps=MAX_STEPS,
                       output_rate=200.0):
     """Integrate the forward dynamics of `model` in C from t = 0 to `t_final`.
@@ -48,14 +50,15 @@ def simulate_compiled(model, torque_table, t_final, *, x0=None, xd0=None, method
         Final time [s], > 0.
     x0, xd0 : array-like, shape (ndof,), optional
         Initial coordinates and rates; rest (zeros) by default.
-    method : {"dopri5", "rk4"}
+    method : {"dop853", "dopri5", "rk4"}
+        "dop853" needs about 40 % fewer accelerations than "dopri5" at rtol 1e-8 (60 % at 1e-10).
     rtol, atol : float or array-like, shape (2 ndof,)
-        "dopri5": tolerances of the local error, as in solve_ivp. Not used by "rk4".
+        "dop853", "dopri5": tolerances of the local error, as in solve_ivp. Not used by "rk4".
     h : float, optional
         "rk4" only, and required there: the largest step [s]. Steps are equal between consecutive
         output times and table knots and land on them.
     max_step, min_step : float
-        "dopri5": largest step [s]; a step below ``max(min_step, 10 ulp(t))`` is a failure.
+        "dop853", "dopri5": largest step [s]; a step below ``max(min_step, 10 ulp(t))`` is a failure.
     max_steps : int
         A run that needs more steps fails.
     output_rate : float
@@ -80,7 +83,7 @@ def simulate_compiled(model, torque_table, t_final, *, x0=None, xd0=None, method
 
 
 def simulate_batch(model, robots_or_parameter_arrays, torque_tables, t_final, *, x0s=None, xd0s=None,
-                   method="dopri5", rtol=1e-8, atol=1e-10, h=None, max_step=np.inf, min_step=0.0,
+                   method="dop853", rtol=1e-8, atol=1e-10, h=None, max_step=np.inf, min_step=0.0,
                    max_steps=MAX_STEPS, output_rate=200.0, threads=None, on_failure="raise"):
     """Many compiled simulations of one model's code, each with its own parameters, start and torques.
 
@@ -183,7 +186,8 @@ def _reason(model, report, options):
     if status == _c(model, "SIM_NOT_FINITE"):
         return "the acceleration or the state became non-finite"
     if status == _c(model, "SIM_STEP_TOO_SMALL"):
-        return (f"the dopri5 step size fell below the minimum max(min_step = {options.min_step!r} s, "
+        method = next(name for name, constant in METHODS.items() if _c(model, constant) == options.method)
+        return (f"the {method} step size fell below the minimum max(min_step = {options.min_step!r} s, "
                 f"10 ulp(t)) after {report.n_steps} steps")
     if status == _c(model, "SIM_TOO_MANY_STEPS"):
         return f"max_steps = {options.max_steps} steps did not reach t = {options.t_end!r} s"
@@ -275,8 +279,8 @@ def _check_options(t_final, method, h, max_step, min_step, max_steps, output_rat
         raise ValueError(f"method must be one of {tuple(METHODS)}, got {method!r}")
     if method == "rk4" and not (np.isscalar(h) and np.isfinite(h) and h > 0):
         raise ValueError(f"h must be a positive finite step [s] for method 'rk4', got {h!r}")
-    if method == "dopri5" and h is not None:
-        raise ValueError(f"h is the step of method 'rk4'; 'dopri5' chooses its steps (got h={h!r})")
+    if method != "rk4" and h is not None:
+        raise ValueError(f"h is the step of method 'rk4'; {method!r} chooses its steps (got h={h!r})")
     if not (np.isscalar(min_step) and np.isfinite(min_step) and min_step >= 0):
         raise ValueError(f"min_step must be a finite number >= 0, got {min_step!r}")
     if not (np.isscalar(max_step) and max_step > min_step):

@@ -70,10 +70,10 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method=None, rtol=1e-
         Final time [s], > 0.
     x0, xd0 : array-like, shape (ndof,), optional
         Initial coordinates and rates; rest (zeros) by default.
-    method : {"DOP853", "RK45", "Radau", "BDF", "LSODA"} or {"dopri5", "rk4"}, optional
+    method : {"DOP853", "RK45", "Radau", "BDF", "LSODA"} or {"dop853", "dopri5", "rk4"}, optional
         An explicit (RK45, DOP853) or implicit (Radau, BDF, LSODA) method of solve_ivp; with
         ``integrator="compiled"`` a method of :mod:`flexarm.compiled_integrator`. Default: "DOP853",
-        or "dopri5" for the compiled integrator.
+        or "dop853" for the compiled integrator.
     rtol, atol : float or array-like, shape (2 ndof,)
         Relative and absolute tolerances of the local error, as in solve_ivp.
     max_step : float
@@ -102,7 +102,7 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method=None, rtol=1e-
     """
     if integrator == "compiled" and jacobian is None:
         from .compiled_integrator import simulate_compiled   # here: that module imports this one
-        return simulate_compiled(model, torque, t_final, x0=x0, xd0=xd0, method=method or "dopri5",
+        return simulate_compiled(model, torque, t_final, x0=x0, xd0=xd0, method=method or "dop853",
                                  rtol=rtol, atol=atol, h=h, max_step=max_step, output_rate=output_rate)
     if integrator != "scipy" or h is not None:
         raise ValueError(f"integrator must be 'scipy' or 'compiled' (which takes no jacobian), and h "
