@@ -161,3 +161,18 @@ def test_sim_arm_reports_a_wrong_number_of_switch_times(paper_model, tmp_path, c
                    "--build-dir", str(BUILD_DIR)])
     assert status == 2
     assert "--switch: expected 4 numbers for this arm, got 2" in capsys.readouterr().err
+
+
+def test_sim_arm_runs_the_compiled_integrator(tmp_path, capsys):
+    """``--integrator compiled`` gives the same samples as scipy to the integration tolerance."""
+    common = ["run", "--peaks", "0.5,0.1", "--switch", "0.03,0.06,0.04,0.08", "--t-final", "0.1",
+              "--rtol", "1e-10", "--build-dir", str(BUILD_DIR)]
+    assert main([*common, "--out", str(tmp_path / "scipy")]) == 0
+    assert main([*common, "--integrator", "compiled", "--out", str(tmp_path / "compiled")]) == 0
+    scipy_run = SimulationResult.load_npz(tmp_path / "scipy" / "result.npz")
+    compiled_run = SimulationResult.load_npz(tmp_path / "compiled" / "result.npz")
+    np.testing.assert_allclose(compiled_run.x, scipy_run.x, atol=1e-7 * np.abs(scipy_run.x).max())
+    with pytest.raises(SystemExit) as stop:
+        main([*common, "--method", "dop853", "--out", str(tmp_path / "bad")])
+    assert stop.value.code == 2
+    assert "--method dop853 belongs to the compiled integrator" in capsys.readouterr().err

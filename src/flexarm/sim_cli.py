@@ -21,6 +21,7 @@ from .arms import default_arm
 from .compile import CompilerError
 from .plots import save_figures
 from .robot import load_robot
+from .compiled_integrator import METHODS as COMPILED_METHODS
 from .simulate import METHODS, SimulationError, simulate
 from .torques import INTERPOLATIONS, TorqueTable, bang_bang
 
@@ -52,8 +53,11 @@ def _parser():
     parser.add_argument("--interpolation", choices=INTERPOLATIONS, default="linear",
                         help="torque table interpolation (default linear)")
     parser.add_argument("--t-final", type=float, help="end time [s] (default 1.2)")
-    parser.add_argument("--method", choices=tuple(METHODS), default="DOP853",
-                        help="integration method (default DOP853)")
+    parser.add_argument("--integrator", choices=("scipy", "compiled"), default="scipy",
+                        help="run: scipy's solvers driving the compiled model (default), or the compiled "
+                             "integrator looping in C (tabulated torques only)")
+    parser.add_argument("--method", choices=tuple(METHODS) + tuple(COMPILED_METHODS), default=None,
+                        help="integration method (default DOP853, or dop853 with --integrator compiled)")
     parser.add_argument("--rtol", type=float, default=experiment.RTOL,
                         help="relative tolerance (default 1e-8)")
     parser.add_argument("--rate", type=float, help="output rate [Hz] (default 200)")
@@ -90,6 +94,11 @@ def _conflicts(args, paper):
                 "do not apply")
     if args.refit and not paper:
         return "--refit applies only to 'sim-arm paper'"
+    if paper and args.integrator != "scipy":
+        return "paper: the experiment runs with scipy's solvers; --integrator applies to 'sim-arm run'"
+    if (args.method in COMPILED_METHODS) != (args.integrator == "compiled") and args.method is not None:
+        return (f"--method {args.method} belongs to the {'scipy' if args.method in METHODS else 'compiled'} "
+                f"integrator, but --integrator is {args.integrator}")
     if args.torque_table is not None and (args.torque or args.peaks or args.switch
                                           or args.smoothing is not None):
         return "--torque-table excludes --torque, --peaks, --switch and --smoothing"
@@ -113,7 +122,7 @@ def _run(args):
     model = _model(args)
     torque = _torque(args, model.n_links)
     result = simulate(model, torque, 1.2 if args.t_final is None else args.t_final,
-                      method=args.method, rtol=args.rtol,
+                      method=args.method, rtol=args.rtol, integrator=args.integrator,
                       output_rate=experiment.RATE if args.rate is None else args.rate)
     written = _write(result, args.out or Path("out/sim"))
     print(_statistics_table(experiment.statistics(result)))
