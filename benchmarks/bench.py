@@ -588,7 +588,7 @@ def evaluation_markdown(evaluation: dict) -> str:
              + f"; pin.aba {rigid['pin_aba_max_relative_difference']:.1e}"
              + (f", C++ aba {rigid['cpp_max_relative_difference']:.1e}" if rigid["cpp"] == "timed" else "") + "."]
     if rigid["cpp"] == "timed":
-        notes.append(f"C++ (aba from the wheel's libpinocchio_default; flexarm's C is compiled with -O2), compiled "
+        notes.append(f"C++ (aba from the wheel's libpinocchio_default; flexarm's C is compiled with -O3), compiled "
                      f"in {rigid['cpp_compile_s']:.0f} s (0: cached in out/bench): `{rigid['cpp_command']}`")
     return table(["model", "evaluation", "per call from Python µs", "per state in C / C++ µs"], rows) + \
         "\n\n" + "\n".join(f"- {n}" for n in notes)

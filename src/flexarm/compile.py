@@ -143,7 +143,7 @@ class CompilerOptions:
     """
 
     cc: str = field(default_factory=_default_cc)
-    flags: tuple[str, ...] = ("-O2", "-g0", "-std=c99", "-fPIC")
+    flags: tuple[str, ...] = ("-O3", "-g0", "-std=c99", "-fPIC")
     jobs: int | None = None
 
     def __post_init__(self) -> None:
