@@ -34,6 +34,7 @@ from exudyn.itemInterface import (LoadTorqueVector, MarkerBodyRigid, MarkerNodeC
                                   ObjectMassPoint2D, SensorNode)
 
 import flexarm
+from compiled_simulation import median_time
 from flexarm import experiment
 
 SENSORS = ("root1", "tip1", "root2", "tip2")
@@ -250,16 +251,6 @@ def max_differences(a, b):
     dq = np.degrees(np.abs(a[0] - b[0]).max(axis=0))
     dd = 1e3 * np.abs(a[1] - b[1]).max(axis=0)
     return (*dq.tolist(), *dd.tolist())
-
-
-def median_time(function, repeat):
-    """Median wall time of `repeat` calls [s]."""
-    samples = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        samples.append(time.perf_counter() - start)
-    return statistics.median(samples)
 
 
 def _row(label, values, fmt="{:.3f}"):

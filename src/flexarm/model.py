@@ -83,8 +83,7 @@ class Model:
     info : BuildInfo
     """
 
-    def __init__(self, robot: Robot, structure: Structure, ffi, lib, prefix: str, info: BuildInfo,
-                 parameters: np.ndarray | None = None):
+    def __init__(self, robot: Robot, structure: Structure, ffi, lib, prefix: str, info: BuildInfo):
         self.robot, self.structure, self.info = robot, structure, info
         self._ffi, self._lib, self._prefix = ffi, lib, prefix
         self.ndof, self.n_links = structure.ndof, structure.n_links
@@ -95,8 +94,7 @@ class Model:
             "joint" if name.startswith("q") else mode.family
             for name, mode in zip(self.coordinates, self._mode_per_coordinate()))
         self.parameter_names = parameter_names(structure)
-        p = parameter_values(robot, structure) if parameters is None else parameters
-        self._p = np.ascontiguousarray(p, dtype=float)
+        self._p = np.ascontiguousarray(parameter_values(robot, structure), dtype=float)
         self._p_ptr = ffi.from_buffer("double[]", self._p)
         self._accel = self._c("accel")
         self._accel_shapes = ((self.ndof,), (self.ndof,), (self.n_links,))
