@@ -294,7 +294,7 @@ def timing_table(models, exudyn_best, repeat):
     lines = ["| simulation of 1.2 s | median s |", "|---|---:|"]
     for label, model in models.items():
         runs = {"scipy DOP853, rtol 1e-8": lambda: experiment.run(model),
-                "compiled DOPRI5, rtol 1e-8": lambda: flexarm.simulate(
+                "compiled DOP853, rtol 1e-8": lambda: flexarm.simulate(
                     model, torque, experiment.T_FINAL, integrator="compiled", rtol=experiment.RTOL,
                     output_rate=experiment.RATE)}
         lines += [f"| flexarm {label}, {name} | {median_time(run, repeat):.4f} |"
