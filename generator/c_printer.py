@@ -23,6 +23,7 @@ from sympy.printing.precedence import PRECEDENCE
 from flexarm.compile import CSources
 from flexarm.structure import c_prefix
 
+from .ldlt import ldlt_source
 from .optimise import Routine
 
 INPUT_ARRAYS = ("x", "xd", "xdd", "tau", "p")
@@ -194,7 +195,8 @@ def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, fil
                                           + _signature(prefix, linearise) + ";") if linearise else "")
     header = _template("model.h.tmpl").substitute(fields)
     cdef = _template("model.cdef.tmpl").substitute(fields)
-    sources = [(prefix + "model.c", _template("model.c.tmpl").substitute(fields, routines="\n".join(mains))),
+    sources = [(prefix + "model.c", _template("model.c.tmpl").substitute(
+        fields, routines="\n".join(mains), ldlt=ldlt_source(prefix, meta["ndof"]))),
                (prefix + "integrator.c", _template("integrator.c.tmpl").substitute(fields))]
     if linearise:
         sources.append((prefix + "linearise.c", _template("linearise.c.tmpl").substitute(fields)))
