@@ -27,6 +27,13 @@ Steps (the paper's Section "Algorithm for forming dynamic model"):
   7. I_ss' = 2 Tr(dT_b/dx_s F_b dT_b/dx_s'^T) with b the first frame both move, plus the link's own
      deformation terms 2 Tr(dT_h/dx_s N_hk T_h^T) and 2 Tr(T_h C1_hkf T_h^T) + 2 C4_hkf.
 Step 7 is the paper's expressions (I) and (II) with the sums of eqs. 59-61 carried by F_b.
+
+Frame 1. The recursion runs in the frame of joint 1 (after its rotation): A_1 = I, U_1 = Omega,
+U2_1 = Omega^2. Every kinetic term is a trace of two matrices with zero last rows (derivatives of
+transforms, or transforms times the modal integrals), which a rigid motion A_1 of the whole arm
+leaves unchanged, so q_1 and the base transform A_1 only enter through the gravity seen in frame 1,
+g1 = A_1^T g, and the base-frame tip positions A_1 T_hat_i [0 0 0 1]^T. For the default arm this
+removes a third of the dynamics' operations.
 """
 from __future__ import annotations
 
@@ -90,6 +97,10 @@ class _Recorder:
         return out
 
 
+OMEGA = sp.Matrix([[0, -1, 0, 0], [1, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]])
+"""A_i^-1 dA_i/dq_i = RotZ(q)^-1 dRotZ/dq: the rotation rate of a joint in its own frame."""
+
+
 def _trace_product_t(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
     """Tr(a b^T) = sum of the element-wise product."""
     return sp.Add(*[a[r, c] * b[r, c] for r in range(a.rows) for c in range(a.cols)])
@@ -109,7 +120,13 @@ class _Link:
         return self.p[name]
 
     def joint_matrices(self, rec: _Recorder):
-        """A_i, U_i, U2_i (eqs. 16-17)."""
+        """A_i, U_i = A_i Omega, U2_i = A_i Omega^2 (eqs. 16-17); joint 1's A_1 is I (its own frame)."""
+        a = sp.eye(4) if self.i == 1 else self.joint_transform(rec)
+        return a, a * OMEGA, a * OMEGA ** 2
+
+    def joint_transform(self, rec: _Recorder) -> sp.Matrix:
+        """A_i = RotX(alpha_i) TransZ(d_i) RotZ(theta0_i + q_i) in the frame of joint i - 1 (of the
+        base for joint 1)."""
         i, link = self.i, self.link
         angle = self.q + (self.param(f"theta0{i}") if link.has_angle_offset else 0)
         c = rec.scalar(f"c{i}", sp.cos(angle))
@@ -118,11 +135,7 @@ class _Link:
         d = self.param(f"d{i}") if link.has_offset else 0
         twist = sp.Matrix([[1, 0, 0, 0], [0, ca, -sa, -sa * d], [0, sa, ca, ca * d], [0, 0, 0, 1]])
         rot = sp.Matrix([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
-        drot = sp.Matrix([[-s, -c, 0, 0], [c, -s, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]])
-        d2rot = sp.Matrix([[-c, s, 0, 0], [-s, -c, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]])
-        twist = rec.matrix(f"X{i}", twist)
-        return (rec.matrix(f"A{i}", twist * rot), rec.matrix(f"U{i}", twist * drot),
-                rec.matrix(f"UU{i}", twist * d2rot))
+        return rec.matrix(f"A{i}", rec.matrix(f"X{i}", twist) * rot)
 
     def mode_matrix(self, f: int) -> sp.Matrix:
         """M_if (eq. 8): tip displacement (1 by normalisation) and signed tip rotation of mode f."""
@@ -247,7 +260,7 @@ class _Derivator:
         for h, link in enumerate(structure.links, start=1):
             self.coords.append(_Coordinate(offsets[h - 1], h, None))
             self.coords += [_Coordinate(offsets[h - 1] + 1 + f, h, f) for f in range(len(link.modes))]
-        self.gravity = sp.Matrix([self.params["gx"], self.params["gy"], self.params["gz"], 0])
+        self.gravity_base = sp.Matrix([self.params["gx"], self.params["gy"], self.params["gz"], 0])
 
     # -- Step 1 ---------------------------------------------------------------------------------------
     def transforms(self):
@@ -256,6 +269,8 @@ class _Derivator:
         for lk in self.links:
             self.A[lk.i], self.U[lk.i], self.U2[lk.i] = lk.joint_matrices(rec)
             self.E[lk.i], self.Ed[lk.i], self.M[lk.i] = lk.link_matrices(rec)
+        self.base = self.links[0].joint_transform(rec)
+        self.gravity = rec.matrix("g1", self.base.T * self.gravity_base)
         self.T, self.T_hat, self.EA = {}, {}, {}
         for i in range(1, n + 1):
             t = self.A[i] if i == 1 else self.T_hat[i - 1] * self.A[i]
@@ -384,7 +399,8 @@ class _Derivator:
         return -(self.gravity.T * self.T[1] * self.P[1])[0, 0] + strain / 2
 
     def tips(self):
-        return [self.T_hat[i][r, 3] for i in range(1, self.n + 1) for r in range(3)]
+        """Base-frame x, y, z of every link's deformed tip: A_1 times the tip in frame 1."""
+        return [(self.base * self.T_hat[i][:, 3])[r] for i in range(1, self.n + 1) for r in range(3)]
 
     def run(self) -> Derivation:
         self.transforms()

@@ -13,7 +13,7 @@ import pytest
 
 from flexarm.compile import CSources, build_model
 from flexarm.loader import load_extension
-from generator.ldlt import STRAIGHT_LINE_MAX, ldlt_source
+from flexarm.generator.ldlt import STRAIGHT_LINE_MAX, ldlt_source
 
 SIZES = (1, 2, 8, STRAIGHT_LINE_MAX, STRAIGHT_LINE_MAX + 1, 25)
 
