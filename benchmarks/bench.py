@@ -598,11 +598,12 @@ def simulation_markdown(simulation: dict) -> str:
     rows, batch, exu = simulation["manoeuvre"], simulation["batch"], simulation["exudyn"]
     compiled = rows["compiled DOP853"]["median_s"]
     body = [[name, f"{r['median_s'] * 1e3:.2f}", f"{r['median_s'] / compiled:.1f}",
-             f"{r['max_relative_error']:.1e}", r.get("accelerations", "")] for name, r in rows.items()]
-    body[0][0] = "compiled DOP853 (= flexarm.simulate(integrator=\"compiled\"))"
+             f"{r['max_relative_error']:.1e}", r["steps"], "" if r["rejected"] is None else r["rejected"],
+             r["accelerations"]] for name, r in rows.items()]
+    body[0][0] = "compiled DOP853, PI step control (= flexarm.simulate(integrator=\"compiled\"))"
     body += exudyn_table_rows(exu, compiled)
     text = table(["simulation of 1.2 s", "median ms", "× compiled", "max rel. error vs DOP853 rtol 1e-12",
-                  "accelerations"], body) + "\n\n" + exudyn_note(exu)
+                  "steps", "rejected", "accelerations"], body) + "\n\n" + exudyn_note(exu)
     load, cores = ", ".join(f"{v:.2f}" for v in batch["load_average"]), batch["cores"]
     used = batch["cpu_seconds"][cores] / batch["seconds"][cores]
     return text + (f"\n\nBatch of {batch['runs']} runs (motor mass ±20 %): 1 thread {batch['seconds'][1]:.2f} s, "
@@ -616,12 +617,12 @@ def simulation_markdown(simulation: dict) -> str:
 def exudyn_table_rows(exu: dict, compiled: float) -> list[list]:
     """The manoeuvre table's rows of the Exudyn comparison: flexarm's comparable model, Exudyn."""
     if exu["status"] != "run":
-        return [["Exudyn", "", "", "", "not run (see below)"]]
+        return [["Exudyn", "", "", "", "", "", "not run (see below)"]]
     ours, theirs = exu["comparable_compiled_median_s"], exu["exudyn_median_s"]
     return [[f"compiled, {exu['comparable_model']} (Exudyn's comparable arm)", f"{ours * 1e3:.2f}",
-             f"{ours / compiled:.1f}", "", ""],
+             f"{ours / compiled:.1f}", "", "", "", ""],
             [f"Exudyn {exu['n_elements']} Cable2D/link, generalised-α h = {exu['step']:g} s (SolveDynamic)",
-             f"{theirs * 1e3:.2f}", f"{theirs / compiled:.1f}", "", ""]]
+             f"{theirs * 1e3:.2f}", f"{theirs / compiled:.1f}", "", "", "", ""]]
 
 
 def exudyn_note(exu: dict) -> str:

@@ -2,10 +2,11 @@
 
 1. The default arm under the smoothed bang–bang torques (peaks 0.5 and 0.1 N m, switch times
    (0.25, 0.5) and (0.3, 0.6) s, ramps of 0.01 s) over 1.2 s at rtol 1e-8, atol 1e-10, 200 Hz output:
-   median wall time of the compiled DOP853 (the default) and DOPRI5 against :func:`flexarm.simulate`
-   driving the same compiled model through scipy (DOP853, the same pair as the compiled DOP853, and
-   RK45, the same as DOPRI5), with each one's largest error against a DOP853 run at rtol 1e-12 and
-   the number of accelerations scipy evaluated (a model wrapper counts them).
+   median wall time of the compiled DOP853 (the default, PI step-size control), DOP853 with scipy's
+   step-size control, and DOPRI5 against :func:`flexarm.simulate` driving the same compiled model
+   through scipy (DOP853, the same pair as the compiled DOP853, and RK45, the same as DOPRI5), with
+   each one's largest error against a DOP853 run at rtol 1e-12, its steps, rejected steps (scipy
+   does not report them) and accelerations (``result.stats``).
 2. A batch of runs (compiled DOP853) with the motor mass (link 1's tip mass) spread uniformly over
    ±20 %, on 1 thread and on every core: wall times and the speed-up.
 
@@ -35,20 +36,6 @@ RTOL, ATOL = 1e-8, 1e-10
 TORQUE = flexarm.bang_bang((0.5, 0.1), ((0.25, 0.5), (0.3, 0.6)), smoothing=0.01)
 
 
-class CountingModel:
-    """A model whose ``accel_into`` counts its calls (everything else is the wrapped model's)."""
-
-    def __init__(self, model):
-        self._model, self.calls = model, 0
-
-    def __getattr__(self, name):
-        return getattr(self._model, name)
-
-    def accel_into(self, x, xd, tau, out):
-        self.calls += 1
-        self._model.accel_into(x, xd, tau, out)
-
-
 def median_time(function, repeat: int) -> float:
     """Median wall time of ``repeat`` calls [s]."""
     samples = []
@@ -66,24 +53,22 @@ def max_relative_error(result, ref) -> float:
 
 
 def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5) -> dict:
-    """Timings, errors and evaluation counts of the 1.2 s manoeuvre under `torque` (a TorqueTable)."""
+    """Timings, errors and solver statistics of the 1.2 s manoeuvre under `torque` (a TorqueTable)."""
     ref = flexarm.simulate(model, torque, T_FINAL, method="DOP853", rtol=1e-12, atol=1e-14)
-    runs = {"compiled DOP853": lambda: simulate_compiled(model, torque, T_FINAL, method="dop853", rtol=RTOL,
-                                                         atol=ATOL),
-            "compiled DOPRI5": lambda: simulate_compiled(model, torque, T_FINAL, method="dopri5", rtol=RTOL,
-                                                         atol=ATOL),
-            "scipy DOP853": lambda: flexarm.simulate(model, torque, T_FINAL, method="DOP853", rtol=RTOL,
-                                                     atol=ATOL),
-            "scipy RK45": lambda: flexarm.simulate(model, torque, T_FINAL, method="RK45", rtol=RTOL,
-                                                   atol=ATOL)}
+    compiled = {"compiled DOP853": dict(method="dop853"),
+                "compiled DOP853, scipy's step control": dict(method="dop853", step_control="scipy"),
+                "compiled DOPRI5": dict(method="dopri5")}
+    runs = {name: (lambda o=options: simulate_compiled(model, torque, T_FINAL, rtol=RTOL, atol=ATOL, **o))
+            for name, options in compiled.items()}
+    for name in ("DOP853", "RK45"):
+        runs[f"scipy {name}"] = lambda n=name: flexarm.simulate(model, torque, T_FINAL, method=n, rtol=RTOL,
+                                                                atol=ATOL)
     rows = {}
     for name, run in runs.items():
+        result = run()
         rows[name] = {"median_s": median_time(run, repeat if name.startswith("compiled") else scipy_repeat),
-                      "max_relative_error": max_relative_error(run(), ref)}
-    for name in ("DOP853", "RK45"):
-        counting = CountingModel(model)
-        flexarm.simulate(counting, torque, T_FINAL, method=name, rtol=RTOL, atol=ATOL)
-        rows[f"scipy {name}"]["accelerations"] = counting.calls
+                      "max_relative_error": max_relative_error(result, ref), "steps": result.stats.steps,
+                      "rejected": result.stats.rejected, "accelerations": result.stats.accelerations}
     return rows
 
 
@@ -127,10 +112,12 @@ def machine() -> dict:
 
 def markdown(rows: dict, batch_row: dict, accel_s: float) -> str:
     compiled = rows["compiled DOP853"]["median_s"]
-    lines = ["| integrator | median ms | × compiled | max rel. error | accelerations |", "|---|---|---|---|---|"]
+    lines = ["| integrator | median ms | × compiled | max rel. error | steps | rejected | accelerations |",
+             "|---|---|---|---|---|---|---|"]
     for name, row in rows.items():
+        rejected = "" if row["rejected"] is None else row["rejected"]
         lines.append(f"| {name} | {row['median_s'] * 1e3:.1f} | {row['median_s'] / compiled:.1f} "
-                     f"| {row['max_relative_error']:.1e} | {row.get('accelerations', '')} |")
+                     f"| {row['max_relative_error']:.1e} | {row['steps']} | {rejected} | {row['accelerations']} |")
     lines.append(f"\nC acceleration: {accel_s * 1e6:.2f} µs per state.")
     seconds = batch_row["seconds"]
     cpu = batch_row["cpu_seconds"]

@@ -29,30 +29,11 @@ RTOL = 1e-8
 REFERENCE_RTOL = 1e-11
 
 
-class CountingModel:
-    """A model whose ``accel_into`` and ``accel_batch`` count the states they evaluate."""
-
-    def __init__(self, model):
-        self.model, self.states = model, 0
-        for name in ("ndof", "n_links", "coordinates", "coordinate_links", "coordinate_families",
-                     "energy", "tip_positions", "accel"):
-            setattr(self, name, getattr(model, name))
-
-    def accel_into(self, x, xd, tau, out):
-        self.states += 1
-        self.model.accel_into(x, xd, tau, out)
-
-    def accel_batch(self, X, XD, TAU):
-        self.states += len(X)
-        return self.model.accel_batch(X, XD, TAU)
-
-
 def timed_run(model, method, rtol=RTOL):
     """Wall time [s] of one run of the experiment, its result and the accel states evaluated."""
-    counting = CountingModel(model)
     start = time.perf_counter()
-    result = experiment.run(counting, method=method, rtol=rtol)
-    return time.perf_counter() - start, result, counting.states
+    result = experiment.run(model, method=method, rtol=rtol)
+    return time.perf_counter() - start, result, result.stats.accelerations
 
 
 def measure(model, method, repeat, reference):

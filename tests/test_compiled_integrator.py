@@ -2,9 +2,10 @@
 
 The reference is :func:`flexarm.simulate` with scipy's DOP853 at rtol 1e-10 (an integrator we did
 not write, restarting at the jumps of a zero-order hold) on the paper's default arm; the compiled
-DOP853, the same method, also needs scipy's number of accelerations. Beyond that: RK4's 4th-order
-convergence (which holds only if the steps land on the table's kinks and jumps), sampling that does
-not perturb the integration, failures carrying time, state and partial result, a batch over threads
+DOP853 with scipy's step-size control, the same method, also needs scipy's number of
+accelerations, and the default PI control rejects almost no steps at no loss of accuracy. Beyond
+that: RK4's 4th-order convergence (which holds only if the steps land on the table's kinks and
+jumps), sampling that does not perturb the integration, failures carrying time, state and partial result, a batch over threads
 equal to sequential runs, and the GIL released during the C call.
 """
 from __future__ import annotations
@@ -68,24 +69,6 @@ def reference(model):
     return run
 
 
-def c_report(model, table, method, rtol, atol):
-    """The C report (steps, rejections, accelerations) of one compiled run over T_FINAL."""
-    ffi, times = model._ffi, output_times(T_FINAL, RATE)
-    options = compiled_integrator._options(model, method, times, T_FINAL, None, np.inf, 0.0,
-                                           compiled_integrator.MAX_STEPS, RATE)
-    _, knot_times, knot_values, zoh = compiled_integrator._knot_arrays([table])
-    rtol, atol = compiled_integrator._tolerances(rtol, atol, 2 * model.ndof)
-    samples = np.zeros((len(times), compiled_integrator._c(model, "SAMPLE_WIDTH")))
-    report = ffi.new(f"{model._prefix}sim_report *")
-    p, y0, times, values, rtol, atol, samples = [
-        ffi.from_buffer("double[]", a) for a in (model.parameters, np.zeros(2 * model.ndof), knot_times,
-                                                 knot_values, rtol, atol, samples)]
-    status = compiled_integrator._c(model, "simulate")(p, y0, len(knot_times), times, values, int(zoh[0]),
-                                                        rtol, atol, options, samples, report)
-    assert status == 0
-    return report
-
-
 def relative_error(result, ref):
     """Largest error of x and xd, each coordinate relative to its largest value in `ref`."""
     errors = [np.abs(a - b).max(axis=0) / np.abs(b).max(axis=0)
@@ -98,12 +81,13 @@ def assert_same_result(a, b):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
 
 
+@pytest.mark.parametrize("step_control", compiled_integrator.STEP_CONTROLS)
 @pytest.mark.parametrize("method", PAIRS)
 @pytest.mark.parametrize("name", TABLES)
-def test_embedded_pair_matches_scipy_dop853(model, reference, name, method):
+def test_embedded_pair_matches_scipy_dop853(model, reference, name, method, step_control):
     ref = reference(name)
     result = simulate_compiled(model, TABLES[name], T_FINAL, method=method, rtol=1e-10, atol=1e-12,
-                               output_rate=RATE)
+                               output_rate=RATE, step_control=step_control)
     np.testing.assert_array_equal(result.t, ref.t)
     assert relative_error(result, ref) < 1e-6
     np.testing.assert_allclose(result.tau, ref.tau, rtol=1e-15, atol=1e-15)
@@ -117,12 +101,15 @@ def test_embedded_pair_matches_scipy_dop853(model, reference, name, method):
 def test_dop853_needs_scipys_number_of_accelerations(model, reference, name):
     """Same pair, control and initial step; scipy restarts (a new initial step) at every knot of the
     table, the C loop carries its step size over the knots. Measured: 48641 vs 50882 (smooth), 60063
-    vs 63982 (off-grid); DOPRI5 needs 127613 and 177828."""
-    reference(name)
-    report = c_report(model, TABLES[name], "dop853", 1e-10, 1e-12)
-    assert abs(report.n_evaluations / reference.calls[name] - 1.0) < 0.15, \
-        (report.n_evaluations, reference.calls[name])
-    assert report.n_evaluations < 0.5 * c_report(model, TABLES[name], "dopri5", 1e-10, 1e-12).n_evaluations
+    vs 63982 (off-grid); DOPRI5 needs 127613 and 177828. The scipy run's own count (stats) is the
+    counting wrapper's."""
+    ref = reference(name)
+    assert ref.stats.accelerations == reference.calls[name] and ref.stats.rejected is None
+    runs = {method: simulate_compiled(model, TABLES[name], T_FINAL, method=method, rtol=1e-10, atol=1e-12,
+                                      output_rate=RATE, step_control="scipy").stats for method in PAIRS}
+    assert abs(runs["dop853"].accelerations / reference.calls[name] - 1.0) < 0.15, \
+        (runs["dop853"], reference.calls[name])
+    assert runs["dop853"].accelerations < 0.5 * runs["dopri5"].accelerations
 
 
 def test_dop853_takes_scipys_steps_without_knots(model):
@@ -130,10 +117,29 @@ def test_dop853_takes_scipys_steps_without_knots(model):
     23687 accelerations in C (1545 steps, 369 rejected) against scipy's 23690."""
     table = flexarm.constant_torque([0.5, 0.1])
     counting = CountingModel(model)
-    flexarm.simulate(counting, table, T_FINAL, method="DOP853", rtol=1e-8, atol=1e-10, output_rate=RATE)
-    report = c_report(model, table, "dop853", 1e-8, 1e-10)
-    assert abs(report.n_evaluations - counting.calls) <= 1e-3 * counting.calls, \
-        (report.n_evaluations, counting.calls)
+    scipy_run = flexarm.simulate(counting, table, T_FINAL, method="DOP853", rtol=1e-8, atol=1e-10,
+                                 output_rate=RATE)
+    stats = simulate_compiled(model, table, T_FINAL, rtol=1e-8, atol=1e-10, output_rate=RATE,
+                              step_control="scipy").stats
+    assert abs(stats.accelerations - counting.calls) <= 1e-3 * counting.calls, (stats, counting.calls)
+    assert abs(stats.steps - scipy_run.stats.steps) <= 1, (stats, scipy_run.stats)
+
+
+@pytest.mark.parametrize("method", PAIRS)
+def test_pi_control_rejects_almost_no_steps_and_is_no_less_accurate(model, reference, method):
+    """On the sharp (zero-order hold) table at rtol 1e-8, scipy's control rejects a large share of
+    the steps of either pair near the stability limit of the arm's fastest mode (477 Hz); PI control
+    rejects almost none and its error against the reference is no larger. Measured: dop853 2881 steps,
+    46 rejected, error 1.2e-8 with PI; 2392 steps, 662 rejected, error 1.5e-7 with scipy's; dopri5
+    14556 steps, 8 rejected, 5.6e-8; 11541 steps, 899 rejected, 2.0e-7."""
+    name = "off-grid bang-bang"
+    ref = reference(name)
+    runs = {control: simulate_compiled(model, TABLES[name], T_FINAL, method=method, rtol=1e-8, atol=1e-10,
+                                       output_rate=RATE, step_control=control)
+            for control in compiled_integrator.STEP_CONTROLS}
+    pi, scipy_control = runs["pi"].stats, runs["scipy"].stats
+    assert pi.rejected < 0.02 * pi.steps and scipy_control.rejected > 0.05 * scipy_control.steps, runs
+    assert relative_error(runs["pi"], ref) <= relative_error(runs["scipy"], ref)
 
 
 @pytest.mark.parametrize("name", TABLES)

@@ -7,13 +7,13 @@ __version__ = "0.1.0"
 from .arms import default_arm  # noqa: E402
 from .build import build, load  # noqa: E402
 from .model import Model, ModelEvaluationError  # noqa: E402
-from .results import SimulationResult  # noqa: E402
+from .results import SimulationResult, SolverStats  # noqa: E402
 from .robot import (FAMILIES, Joint, Link, ModeCounts, Robot, RobotDescriptionError, Section,  # noqa: E402
                     default_robot, load_robot)
 from .simulate import SimulationError, simulate  # noqa: E402
 from .torques import CallableTorque, TorqueInput, TorqueTable, bang_bang, constant_torque  # noqa: E402
 
 __all__ = ["FAMILIES", "CallableTorque", "Joint", "Link", "Model", "ModelEvaluationError", "ModeCounts",
-           "Robot", "RobotDescriptionError", "Section", "SimulationError", "SimulationResult", "TorqueInput",
-           "TorqueTable", "__version__", "bang_bang", "build", "constant_torque", "default_arm",
-           "default_robot", "load", "load_robot", "simulate"]
+           "Robot", "RobotDescriptionError", "Section", "SimulationError", "SimulationResult", "SolverStats",
+           "TorqueInput", "TorqueTable", "__version__", "bang_bang", "build", "constant_torque",
+           "default_arm", "default_robot", "load", "load_robot", "simulate"]

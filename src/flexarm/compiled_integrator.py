@@ -8,11 +8,15 @@ the table, the accelerations, the energies and the end effector, and writes the 
 module checks the inputs, lays them out as flat arrays, splits a batch over threads (cffi releases the
 GIL during a C call) and turns a failure status into a :class:`~flexarm.simulate.SimulationError`
 carrying the time, the state and the samples written before it. Methods (:data:`METHODS`): "dop853"
-(the default), the Dormand–Prince 8(5,3) pair with scipy's DOP853 error norm, step-size control and
-7th-order dense output; "dopri5", the Dormand–Prince 5(4) pair with scipy's RK45 error norm and
-step-size control and 4th-order dense output; and "rk4", the classical Runge–Kutta method with steps
-of at most ``h``. Every step lies between two knots of the torque table, so neither a jump nor a kink
-of the table is stepped over.
+(the default), the Dormand–Prince 8(5,3) pair with scipy's DOP853 error norm and 7th-order dense
+output; "dopri5", the Dormand–Prince 5(4) pair with scipy's RK45 error norm and 4th-order dense
+output; and "rk4", the classical Runge–Kutta method with steps of at most ``h``. The pairs' step
+sizes follow Gustafsson's PI controller by default (``step_control="pi"``): on the paper's arm
+scipy's controller rejects a fifth of DOP853's steps at the edge of the stability region, the PI
+controller almost none, for fewer accelerations and a smaller error at the same tolerance;
+``step_control="scipy"`` takes solve_ivp's steps (scipy's controller and initial step). Every step
+lies between two knots of the torque table, so neither a jump nor a kink of the table is stepped
+over.
 """
 from __future__ import annotations
 
@@ -22,7 +26,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from .parameters import parameter_values
-from .results import SimulationResult
+from .results import SimulationResult, SolverStats
 from .robot import Robot
 from .simulate import SimulationError, _Failure, _failure_message, _initial_state, output_times
 from .torques import TorqueTable
@@ -30,13 +34,16 @@ from .torques import TorqueTable
 METHODS = {"dopri5": "SIM_DOPRI5", "dop853": "SIM_DOP853", "rk4": "SIM_RK4"}
 """The compiled methods by name, and the C constant selecting each."""
 
+STEP_CONTROLS = {"pi": "SIM_CONTROL_PI", "scipy": "SIM_CONTROL_SCIPY"}
+"""Step-size controllers of "dop853" and "dopri5" by name, and the C constant selecting each."""
+
 MAX_STEPS = 10_000_000
 """Default limit on the number of steps of one run."""
 
 
 def simulate_compiled(model, torque_table, t_final, *, x0=None, xd0=None, method="dop853", rtol=1e-8,
                       atol=1e-10, h=None, max_step=np.inf, min_step=0.0, max_steps=MAX_STEPS,
-                      output_rate=200.0):
+                      output_rate=200.0, step_control="pi"):
     """Integrate the forward dynamics of `model` in C from t = 0 to `t_final`.
 
     Parameters
@@ -63,10 +70,15 @@ def simulate_compiled(model, torque_table, t_final, *, x0=None, xd0=None, method
         A run that needs more steps fails.
     output_rate : float
         Output samples per second [Hz]: results at t = k / output_rate, k = 0, 1, ...
+    step_control : {"pi", "scipy"}
+        "dop853", "dopri5": Gustafsson's PI step-size controller (exponents 0.7/k and 0.4/k of the
+        error norms of this step and the last accepted one, k = order of the estimate + 1), or
+        scipy's controller (exponent 1/k of this step's norm alone: solve_ivp's steps).
 
     Returns
     -------
     SimulationResult
+        With ``stats``: accepted and rejected steps, accelerations evaluated.
 
     Raises
     ------
@@ -79,12 +91,13 @@ def simulate_compiled(model, torque_table, t_final, *, x0=None, xd0=None, method
     return simulate_batch(model, [model.parameters], [torque_table], t_final, x0s=y0[:, :n], xd0s=y0[:, n:],
                           method=method, rtol=rtol, atol=atol, h=h, max_step=max_step,
                           min_step=min_step, max_steps=max_steps, output_rate=output_rate,
-                          threads=1)[0]
+                          step_control=step_control, threads=1)[0]
 
 
 def simulate_batch(model, robots_or_parameter_arrays, torque_tables, t_final, *, x0s=None, xd0s=None,
                    method="dop853", rtol=1e-8, atol=1e-10, h=None, max_step=np.inf, min_step=0.0,
-                   max_steps=MAX_STEPS, output_rate=200.0, threads=None, on_failure="raise"):
+                   max_steps=MAX_STEPS, output_rate=200.0, step_control="pi", threads=None,
+                   on_failure="raise"):
     """Many compiled simulations of one model's code, each with its own parameters, start and torques.
 
     Parameters
@@ -100,7 +113,7 @@ def simulate_batch(model, robots_or_parameter_arrays, torque_tables, t_final, *,
         Final time of every run [s].
     x0s, xd0s : None, array-like shape (ndof,), or sequence of N of them
         Initial coordinates and rates of every run, or of each; rest by default.
-    method, rtol, atol, h, max_step, min_step, max_steps, output_rate
+    method, rtol, atol, h, max_step, min_step, max_steps, output_rate, step_control
         As in :func:`simulate_compiled`, shared by every run.
     threads : int, optional
         The batch is split into this many contiguous slices, each run by one C call in its own
@@ -117,10 +130,11 @@ def simulate_batch(model, robots_or_parameter_arrays, torque_tables, t_final, *,
     n = len(parameters)
     tables = _tables(torque_tables, n, model.n_links)
     y0 = _initial_states(model, x0s, xd0s, n)
-    times = _check_options(t_final, method, h, max_step, min_step, max_steps, output_rate)
+    times = _check_options(t_final, method, h, max_step, min_step, max_steps, output_rate, step_control)
     rtol, atol = _tolerances(rtol, atol, 2 * model.ndof)
     threads = _thread_count(threads, on_failure)
-    options = _options(model, method, times, t_final, h, max_step, min_step, max_steps, output_rate)
+    options = _options(model, method, times, t_final, h, max_step, min_step, max_steps, output_rate,
+                       step_control)
     knots = _knot_arrays(tables)
     width = _c(model, "SAMPLE_WIDTH")
     samples = np.zeros((n, len(times), width))
@@ -164,7 +178,8 @@ def _run_slice(model, start, stop, arrays, options, reports):
 
 def _outcome(model, index, n, report, times, rows, options, on_failure):
     """The SimulationResult of run `index`, or its SimulationError (raised or returned)."""
-    result = _result(model, times[:report.n_written], rows[:report.n_written])
+    stats = SolverStats(int(report.n_steps), int(report.n_rejected), int(report.n_evaluations))
+    result = _result(model, times[:report.n_written], rows[:report.n_written], stats)
     if report.status == _c(model, "SIM_OK"):
         return result
     failure = _Failure(report.t, list(report.y), _reason(model, report, options))
@@ -194,16 +209,16 @@ def _reason(model, report, options):
     raise AssertionError(f"unknown status {status} of the compiled integrator")
 
 
-def _result(model, t, rows):
+def _result(model, t, rows, stats):
     """The SimulationResult of sample rows (N, SAMPLE_WIDTH): x, xd, tau, end effector, T, V."""
     n, links = model.ndof, model.n_links
     tau_end = 2 * n + links
     return SimulationResult(t, rows[:, :n], rows[:, n:2 * n], rows[:, 2 * n:tau_end],
                             rows[:, tau_end:tau_end + 3], rows[:, tau_end + 3], rows[:, tau_end + 4],
-                            model.coordinates, model.coordinate_links, model.coordinate_families)
+                            model.coordinates, model.coordinate_links, model.coordinate_families, stats)
 
 
-def _options(model, method, times, t_final, h, max_step, min_step, max_steps, output_rate):
+def _options(model, method, times, t_final, h, max_step, min_step, max_steps, output_rate, step_control):
     """The C options struct of a run."""
     options = model._ffi.new(f"{model._prefix}sim_options *")
     options.method = _c(model, METHODS[method])
@@ -212,6 +227,7 @@ def _options(model, method, times, t_final, h, max_step, min_step, max_steps, ou
     options.t_end = max(t_final, times[-1])
     options.h = h if method == "rk4" else 0.0
     options.max_step, options.min_step, options.max_steps = max_step, min_step, max_steps
+    options.step_control = _c(model, STEP_CONTROLS[step_control])
     return options
 
 
@@ -270,13 +286,15 @@ def _initial_states(model, x0s, xd0s, n):
     return np.array([_initial_state(model, x0, xd0) for x0, xd0 in zip(*columns)])
 
 
-def _check_options(t_final, method, h, max_step, min_step, max_steps, output_rate):
+def _check_options(t_final, method, h, max_step, min_step, max_steps, output_rate, step_control):
     """Raise ValueError naming the first bad option; return the output times (N,) [s]."""
     for name, value in (("t_final", t_final), ("output_rate", output_rate)):
         if not (np.isscalar(value) and np.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a positive finite number, got {value!r}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {tuple(METHODS)}, got {method!r}")
+    if step_control not in STEP_CONTROLS:
+        raise ValueError(f"step_control must be one of {tuple(STEP_CONTROLS)}, got {step_control!r}")
     if method == "rk4" and not (np.isscalar(h) and np.isfinite(h) and h > 0):
         raise ValueError(f"h must be a positive finite step [s] for method 'rk4', got {h!r}")
     if method != "rk4" and h is not None:

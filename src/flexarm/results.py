@@ -25,6 +25,25 @@ _ARRAYS = ("t", "x", "xd", "tau", "end_effector", "kinetic", "potential")
 _LAYOUT = ("coordinates", "coordinate_links", "coordinate_families")
 
 
+@dataclass(frozen=True)
+class SolverStats:
+    """What an integration cost.
+
+    Attributes
+    ----------
+    steps : int
+        Accepted steps (over every segment between the torque's breakpoints).
+    rejected : int or None
+        Rejected step attempts; None where the solver does not tell (scipy's).
+    accelerations : int
+        Evaluations of the model's acceleration, those of finite-difference Jacobians included.
+    """
+
+    steps: int
+    rejected: int | None
+    accelerations: int
+
+
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
     """A simulated trajectory sampled at N output times.
@@ -47,6 +66,8 @@ class SimulationResult:
         1-based link of each coordinate.
     coordinate_families : tuple[str, ...]
         "joint" or the mode family ("y", "z", "torsion", "axial") of each coordinate.
+    stats : SolverStats or None
+        The integration's cost, when this result comes from one (not stored in NPZ or CSV files).
     """
 
     t: np.ndarray
@@ -59,6 +80,7 @@ class SimulationResult:
     coordinates: tuple[str, ...]
     coordinate_links: tuple[int, ...]
     coordinate_families: tuple[str, ...]
+    stats: SolverStats | None = None
 
     def __post_init__(self):
         for name, value in zip(_LAYOUT, _checked_layout(self.coordinates, self.coordinate_links,

@@ -16,7 +16,7 @@ import math
 import numpy as np
 from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 
-from .results import SimulationResult
+from .results import SimulationResult, SolverStats
 from .torques import as_torque
 
 MODEL_ERRORS = (ValueError,)
@@ -92,6 +92,8 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method=None, rtol=1e-
     Returns
     -------
     SimulationResult
+        With ``stats``: the accepted steps and the accelerations evaluated (scipy does not report
+        its rejected steps).
 
     Raises
     ------
@@ -118,12 +120,12 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method=None, rtol=1e-
     if method in IMPLICIT:
         options["jac"] = dynamics.jacobian_function() if jacobian is None else jacobian
     try:
-        _integrate(METHODS[method], dynamics, y0, max(t_final, samples.t[-1]), samples, options)
+        steps = _integrate(METHODS[method], dynamics, y0, max(t_final, samples.t[-1]), samples, options)
     except _Failure as failure:
         partial = _result(model, torque, *samples.done())
         raise SimulationError(_failure_message(model, failure, partial), failure.t, failure.y,
                               partial) from failure.__cause__
-    return _result(model, torque, *samples.done())
+    return _result(model, torque, *samples.done(), SolverStats(steps, None, dynamics.accelerations))
 
 
 def output_times(t_final, output_rate):
@@ -153,6 +155,7 @@ class Dynamics:
         self._ones = np.ones(2 * self.ndof)
         self._Y = np.empty((2 * self.ndof + 1, 2 * self.ndof))
         self._TAU = np.empty((2 * self.ndof + 1, model.n_links))
+        self.accelerations = 0
 
     def __call__(self, t, y):
         """The derivative ``[xd, accel]``, ndarray shape (2 ndof,), at time `t` and state `y`."""
@@ -209,6 +212,7 @@ class Dynamics:
     def _accel(self, t, y, tau, out):
         """Write accel at state `y` and torques `tau` into `out`; model errors become _Failure."""
         n = self.ndof
+        self.accelerations += 1
         try:
             self._accel_into(y[:n], y[n:], tau, out)
         except MODEL_ERRORS as exc:
@@ -229,6 +233,7 @@ class Dynamics:
             for y, tau, a in zip(Y, TAU, A):
                 self._accel(t, y, tau, a)
             return A
+        self.accelerations += len(Y)
         try:
             return np.asarray(batch(Y[:, :n], Y[:, n:], TAU), dtype=float)
         except MODEL_ERRORS as exc:
@@ -262,16 +267,21 @@ class _Samples:
 
 
 def _integrate(solver_class, dynamics, y0, t_end, samples, options):
-    """Integrate from 0 to `t_end`, restarting at the torque's breakpoints; fill `samples`."""
-    y = y0
+    """Integrate from 0 to `t_end`, restarting at the torque's breakpoints; fill `samples`.
+    Returns the number of steps."""
+    y, steps = y0, 0
     bounds = [0.0] + [b for b in dynamics.torque.breakpoints if 0.0 < b < t_end] + [t_end]
     for t0, t1 in zip(bounds[:-1], bounds[1:]):
-        y = _run(solver_class(dynamics, t0, y, t1, **options), samples)
+        y, segment_steps = _run(solver_class(dynamics, t0, y, t1, **options), samples)
+        steps += segment_steps
+    return steps
 
 
 def _run(solver, samples):
-    """Step `solver` to its end, sampling each step; the final state, ndarray (2 ndof,)."""
+    """Step `solver` to its end, sampling each step; the final state, ndarray (2 ndof,), and the
+    number of steps."""
     samples.add_start(solver)
+    steps = 0
     while solver.status == "running":
         message = solver.step()
         if solver.status == "failed":
@@ -280,18 +290,19 @@ def _run(solver, samples):
         if not np.isfinite(solver.y).all():
             raise _Failure(solver.t, solver.y, "the state became non-finite")
         samples.add_step(solver)
-    return solver.y
+        steps += 1
+    return solver.y, steps
 
 
-def _result(model, torque, t, y):
-    """The SimulationResult of the samples `t` (N,), `y` (N, 2 ndof)."""
+def _result(model, torque, t, y, stats=None):
+    """The SimulationResult of the samples `t` (N,), `y` (N, 2 ndof), with the solver's `stats`."""
     n, N = model.ndof, len(t)
     x, xd = y[:, :n], y[:, n:]
     tau = np.array([torque(tk, xk, xdk) for tk, xk, xdk in zip(t, x, xd)]).reshape(N, model.n_links)
     energy = np.array([model.energy(xk, xdk) for xk, xdk in zip(x, xd)]).reshape(N, 2)
     tip = np.array([model.tip_positions(xk)[-1] for xk in x]).reshape(N, 3)
     return SimulationResult(t, x, xd, tau, tip, energy[:, 0], energy[:, 1], model.coordinates,
-                            model.coordinate_links, model.coordinate_families)
+                            model.coordinate_links, model.coordinate_families, stats)
 
 
 def _failure_message(model, failure, partial):
