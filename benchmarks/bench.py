@@ -40,6 +40,7 @@ import generation
 import pydy_chain
 from flexarm import experiment
 from flexarm.arms import default_arm
+from flexarm.compile import CompilerOptions
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_TORQUE = experiment.paper_torque()
@@ -424,7 +425,10 @@ def machine_speedup(tasks: int = 8, size: int = 64 * 2**20) -> float:
 def simulation_section(settings: dict, build_dir: Path) -> dict:
     """The 1.2 s manoeuvre at rtol 1e-8 (compiled DOP853 and DOPRI5, scipy DOP853 and RK45), the batch, Exudyn."""
     model = flexarm.build(build_dir=build_dir)
-    rows = compiled_simulation.manoeuvre(model, settings["sim_repeat"], PAPER_TORQUE, settings["scipy_repeat"])
+    native = flexarm.build(build_dir=build_dir, options=CompilerOptions(flags=CompilerOptions().flags
+                                                                        + ("-march=native",)))
+    rows = compiled_simulation.manoeuvre(model, settings["sim_repeat"], PAPER_TORQUE, settings["scipy_repeat"],
+                                         native)
     batch = compiled_simulation.batch(model, settings["batch_runs"], PAPER_TORQUE)
     batch["machine_speedup"] = machine_speedup()
     return {"manoeuvre": rows, "batch": batch, "exudyn": exudyn_comparison(settings, build_dir)}

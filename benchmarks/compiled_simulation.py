@@ -6,7 +6,8 @@
    step-size control, and DOPRI5 against :func:`flexarm.simulate` driving the same compiled model
    through scipy (DOP853, the same pair as the compiled DOP853, and RK45, the same as DOPRI5), with
    each one's largest error against a DOP853 run at rtol 1e-12, its steps, rejected steps (scipy
-   does not report them) and accelerations (``result.stats``).
+   does not report them) and accelerations (``result.stats``); and the compiled DOP853 of the model
+   built with -march=native (``gen-arm --native``).
 2. A batch of runs (compiled DOP853) with the motor mass (link 1's tip mass) spread uniformly over
    ±20 %, on 1 thread and on every core: wall times and the speed-up.
 
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 import flexarm
+from flexarm.compile import CompilerOptions
 from flexarm.compiled_integrator import simulate_batch, simulate_compiled
 from flexarm.parameters import parameter_values
 
@@ -52,14 +54,17 @@ def max_relative_error(result, ref) -> float:
                      for a, b in ((result.x, ref.x), (result.xd, ref.xd))))
 
 
-def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5) -> dict:
-    """Timings, errors and solver statistics of the 1.2 s manoeuvre under `torque` (a TorqueTable)."""
+def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5, native=None) -> dict:
+    """Timings, errors and solver statistics of the 1.2 s manoeuvre under `torque` (a TorqueTable);
+    `native`: the same model compiled with -march=native, for one more row."""
     ref = flexarm.simulate(model, torque, T_FINAL, method="DOP853", rtol=1e-12, atol=1e-14)
-    compiled = {"compiled DOP853": dict(method="dop853"),
-                "compiled DOP853, scipy's step control": dict(method="dop853", step_control="scipy"),
-                "compiled DOPRI5": dict(method="dopri5")}
-    runs = {name: (lambda o=options: simulate_compiled(model, torque, T_FINAL, rtol=RTOL, atol=ATOL, **o))
-            for name, options in compiled.items()}
+    compiled = {"compiled DOP853": (model, dict(method="dop853")),
+                "compiled DOP853, scipy's step control": (model, dict(method="dop853", step_control="scipy")),
+                "compiled DOPRI5": (model, dict(method="dopri5"))}
+    if native is not None:
+        compiled["compiled DOP853, -march=native build"] = (native, dict(method="dop853"))
+    runs = {name: (lambda m=m, o=options: simulate_compiled(m, torque, T_FINAL, rtol=RTOL, atol=ATOL, **o))
+            for name, (m, options) in compiled.items()}
     for name in ("DOP853", "RK45"):
         runs[f"scipy {name}"] = lambda n=name: flexarm.simulate(model, torque, T_FINAL, method=n, rtol=RTOL,
                                                                 atol=ATOL)
@@ -136,7 +141,8 @@ def main() -> None:
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     model = flexarm.build()
-    rows = manoeuvre(model, args.repeat)
+    native = flexarm.build(options=CompilerOptions(flags=CompilerOptions().flags + ("-march=native",)))
+    rows = manoeuvre(model, args.repeat, native=native)
     accel_s = accel_cost(model)
     batch_row = batch(model, args.runs)
     info = machine()

@@ -14,9 +14,19 @@ more modes per link. Both are driven by the same :func:`flexarm.experiment.paper
 1.2 s and sampled at 200 Hz; compared are the hub angles q1, q2 and the tip deflection of each link
 relative to its root tangent (our sum of the link's y-mode amplitudes).
 
+What the differences mean (measured by :func:`regime_table`, flexarm with 5 modes against Exudyn's
+finest run): with a tenth of the paper's torques and 0.05 s ramps the two agree to 6e-5 (q1), 1.4e-4
+(q2) and 0.4-0.6 % (tip deflections) of the amplitudes, the level of the two discretisations. At the
+paper's speed the deflections differ by 7 % and 4 %, growing with the square of the speed (0.25, 0.5,
+0.71, 1 times the torques: the excess over that level divided by the scale squared stays at 0.05-0.08
+for link 1): the centrifugal stiffening of Exudyn's geometrically exact beams, which the paper's
+linear deformation field (and so flexarm's model, MODEL.md) leaves out. The paper's sharp switches
+add the modes above both discretisations, and undamped vibrations that drift apart in phase.
+
 Writes Markdown to stdout: linearised frequencies, Exudyn's mesh and step convergence, the largest
-differences to flexarm, and the median wall times of Exudyn, flexarm's scipy DOP853 (rtol 1e-8) and
-its compiled integrator.
+differences to flexarm, the differences by regime (:func:`regime_table`: slow or fast, smooth or
+sharp torques), and the median wall times of Exudyn, flexarm's scipy DOP853 (rtol 1e-8) and its
+compiled integrator.
 Run: ``.venv/bin/python benchmarks/exudyn_arm.py [--repeat 5]`` (Exudyn: ``pip install exudyn``).
 """
 from __future__ import annotations
@@ -39,6 +49,10 @@ from flexarm import experiment
 
 SENSORS = ("root1", "tip1", "root2", "tip2")
 """The nodes whose coordinates Exudyn records: root and tip of each link."""
+
+
+COMPARABILITY = " ".join(__doc__.split("\n\n")[1:3])
+"""What bench.py reports of the comparison: how the models compare, and what their differences mean."""
 
 
 def comparable_robot(robot=None, n_modes=3):
@@ -191,7 +205,8 @@ def _hub_and_deflection(coordinates, robot):
     return q, np.stack([deflection("root1", "tip1"), deflection("root2", "tip2")], axis=1)
 
 
-def exudyn_paper_run(n_elements=8, step=5e-5, spectral_radius=0.9, *, robot=None, smoothing=0.0):
+def exudyn_paper_run(n_elements=8, step=5e-5, spectral_radius=0.9, *, robot=None, smoothing=0.0,
+                     peaks=experiment.PEAKS):
     """The paper's manoeuvre (:func:`flexarm.experiment.paper_torque`) simulated by Exudyn.
 
     Parameters
@@ -206,6 +221,8 @@ def exudyn_paper_run(n_elements=8, step=5e-5, spectral_radius=0.9, *, robot=None
         Default :func:`comparable_robot` (what enters: see :func:`exudyn_system`).
     smoothing : float
         Ramp duration of the torque switches [s]; 0 as in the paper.
+    peaks : sequence of float
+        Torque of each joint's acceleration phase [N m]; the paper's by default.
 
     Returns
     -------
@@ -214,7 +231,7 @@ def exudyn_paper_run(n_elements=8, step=5e-5, spectral_radius=0.9, *, robot=None
         of ``SolveDynamic``.
     """
     robot = comparable_robot() if robot is None else robot
-    torque = experiment.paper_torque(smoothing=smoothing)
+    torque = experiment.paper_torque(peaks=peaks, smoothing=smoothing)
     _, mbs, settings, sensors = exudyn_system(robot, torque, n_elements, step, spectral_radius)
     start = time.perf_counter()
     mbs.SolveDynamic(settings)
@@ -285,6 +302,35 @@ def comparison_rows(label, ours, exudyn_runs):
             for name, run in exudyn_runs.items()]
 
 
+REGIMES = ((0.1, 0.05), (0.5, 0.05), (1.0, 0.05), (1.0, 0.0))
+"""(torque scale, ramp duration [s]) of :func:`regime_table`: slow and smooth, half and full speed
+with smooth switches, the paper's manoeuvre."""
+
+
+def regime_table(model, n_elements, step):
+    """Markdown: differences relative to flexarm's amplitude, by speed and sharpness of the torques.
+
+    Separates what the two models leave out: at a tenth of the paper's torques with 0.05 s ramps both
+    are linear and smooth, and differ by their discretisation (flexarm's modes, Exudyn's mesh); at
+    the paper's speed the difference grows with the hub rates squared, the centrifugal stiffening of
+    Exudyn's geometrically exact beams that the paper's (and flexarm's) linear deformation field
+    lacks; sharp switches add the modes above both discretisations.
+    """
+    lines = ["| torques × | ramps s | max hub rate rad/s | Δq1 / max q1 | Δq2 / max q2 | Δd1 / max d1 "
+             "| Δd2 / max d2 |", "|---:|---:|---:|---:|---:|---:|---:|"]
+    for scale, ramp in REGIMES:
+        peaks = tuple(scale * p for p in experiment.PEAKS)
+        result = flexarm.simulate(model, experiment.paper_torque(peaks=peaks, smoothing=ramp), experiment.T_FINAL,
+                                  rtol=1e-10, atol=1e-14, output_rate=experiment.RATE)
+        ours = flexarm_series(result)
+        run = exudyn_paper_run(n_elements, step, 1.0, peaks=peaks, smoothing=ramp)
+        amplitude = np.array([*np.degrees(np.abs(ours[0]).max(axis=0)), *(1e3 * np.abs(ours[1]).max(axis=0))])
+        relative = np.array(max_differences(ours, (run["q"], run["d"]))) / amplitude
+        lines.append(f"| {scale:g} | {ramp:g} | {np.abs(result.qd).max():.2f} | "
+                     + " | ".join(f"{v:.1e}" for v in relative) + " |")
+    return "\n".join(lines)
+
+
 def timing_table(models, exudyn_best, repeat):
     """Markdown: median wall times of Exudyn, flexarm DOP853 (rtol 1e-8) and the compiled integrator.
 
@@ -335,6 +381,9 @@ def main() -> None:
     print("Largest differences over the 241 samples (Exudyn finest: "
           f"{finest_n} elements/link, h = {finest_h:g} s):\n")
     print("\n".join(lines) + "\n")
+    print(f"By regime: flexarm EB undamped, {max(models)} modes, rtol 1e-10, against Exudyn {finest_n} "
+          f"elements/link, h = {finest_h:g} s, no numerical damping:\n")
+    print(regime_table(models[max(models)], finest_n, finest_h) + "\n")
     timed = {"default (Timoshenko, damped, 3 modes)": default,
              f"EB undamped, {min(models)} modes": models[min(models)]}
     print(timing_table(timed, (8, 5e-5), args.repeat))

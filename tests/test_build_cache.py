@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -125,8 +126,11 @@ def test_gen_arm_reports_a_bad_robot_file(tmp_path, capsys):
     assert "arm.toml: links[1].lenght: unknown key 'lenght' (did you mean 'length'?)" in capsys.readouterr().err
 
 
-def test_fast_math_is_an_option_with_its_own_build(tmp_path, capsys):
+@pytest.mark.parametrize("option", ["--fast-math", "--native"])
+def test_compiler_options_have_their_own_build(tmp_path, capsys, option):
     arguments = ["--links", "1", "--modes", "1", "--out", str(tmp_path), "--quiet"]
-    assert gen_arm(arguments) == 0 and gen_arm([*arguments, "--fast-math"]) == 0
+    assert gen_arm(arguments) == 0 and gen_arm([*arguments, option]) == 0
     locations = [line.split()[-1] for line in capsys.readouterr().out.splitlines() if line.startswith("location")]
     assert len(set(locations)) == 2
+    flags = json.loads((Path(locations[1]) / "manifest.json").read_text())["key_document"]["toolchain"]["flags"]
+    assert {"--fast-math": "-ffast-math", "--native": "-march=native"}[option] in flags

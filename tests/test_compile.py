@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from flexarm import compile as compile_module
 from flexarm.compile import (MANIFEST, CompilerError, CompilerOptions, CSources, build_model,
                              cache_key)
 from flexarm.loader import load_extension
@@ -188,6 +189,28 @@ def test_key_depends_on_material_and_flags_only(toolchain):
     keys = {base, cache_key(KEY_MATERIAL, changed_flags), cache_key(changed_material, options),
             cache_key(KEY_MATERIAL, other_cc)}
     assert len(keys) == 4
+
+
+@pytest.mark.compiles
+def test_key_of_a_build_for_the_host_cpu_names_the_cpu(toolchain, monkeypatch):
+    """-march=native code may not run on another processor: its key depends on the host's CPU, a
+    portable build's does not."""
+    native = CompilerOptions(cc=toolchain.options.cc, flags=toolchain.options.flags + ("-march=native",))
+    keys = {}
+    for cpu in ("AMD EPYC; flags: avx2 fma", "Intel Xeon; flags: avx512f"):
+        monkeypatch.setattr(compile_module, "host_cpu", lambda cpu=cpu: cpu)
+        keys[cpu] = (cache_key(KEY_MATERIAL, native), cache_key(KEY_MATERIAL, toolchain.options))
+    (native_a, portable_a), (native_b, portable_b) = keys.values()
+    assert native_a != native_b and portable_a == portable_b and native_a != portable_a
+
+
+def test_host_cpu_names_this_processor():
+    cpuinfo = Path("/proc/cpuinfo")
+    if not cpuinfo.exists():
+        pytest.skip("no /proc/cpuinfo on this system")
+    names = [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines()
+             if line.startswith("model name")]
+    assert names and compile_module.host_cpu().startswith(names[0] + "; flags: ")
 
 
 @pytest.mark.compiles

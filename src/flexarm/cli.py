@@ -33,6 +33,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--cc", default=None, help="C compiler (default: $CC or cc)")
     parser.add_argument("--fast-math", action="store_true",
                         help="compile with -ffast-math: faster long sums, different rounding (a separate build)")
+    parser.add_argument("--native", action="store_true",
+                        help="compile with -march=native: for this processor only (a separate build; "
+                             "use --emit-c to compile for another)")
     parser.add_argument("--jacobians", action="store_true",
                         help="also generate the analytic linearisation (model.linearize; a larger build)")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
@@ -48,9 +51,8 @@ def _robot(args):
 
 def _compiler_options(args) -> CompilerOptions:
     options = CompilerOptions(cc=args.cc) if args.cc else CompilerOptions()
-    if args.fast_math:
-        options = CompilerOptions(cc=options.cc, flags=options.flags + ("-ffast-math",))
-    return options
+    extra = ("-ffast-math",) * args.fast_math + ("-march=native",) * args.native
+    return CompilerOptions(cc=options.cc, flags=options.flags + extra) if extra else options
 
 
 def _progress(quiet: bool):

@@ -19,6 +19,7 @@ import hashlib
 import importlib.machinery
 import json
 import os
+import platform
 import re
 import shlex
 import shutil
@@ -240,8 +241,24 @@ def _identity_of(argv: tuple[str, ...], mtime_ns: int, size: int) -> dict:
     return {"path": os.path.realpath(argv[0]), "args": list(argv[1:]), "version": output}
 
 
+def host_cpu() -> str:
+    """This machine's processor: model name and instruction-set flags (Linux), else what Python
+    knows of it. Part of the key of builds for the host CPU only (a flag ending in ``=native``)."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        lines = []
+    fields = {}
+    for line in lines:
+        name, _, value = line.partition(":")
+        fields.setdefault(name.strip(), value.strip())
+    if "model name" in fields:
+        return f"{fields['model name']}; flags: {fields.get('flags', fields.get('Features', ''))}"
+    return f"{platform.machine()} {platform.processor()}".strip()
+
+
 def _toolchain(options: CompilerOptions) -> dict:
-    return {
+    toolchain = {
         "format": FORMAT,
         "compiler": _compiler_identity(_compiler_argv(options)),
         "flags": list(options.flags),
@@ -250,6 +267,9 @@ def _toolchain(options: CompilerOptions) -> dict:
         "extension_suffix": importlib.machinery.EXTENSION_SUFFIXES[0],
         "platform": sysconfig.get_platform(),
     }
+    if any(flag.endswith("=native") for flag in options.flags):
+        toolchain["host_cpu"] = host_cpu()  # such a build may not run on another processor
+    return toolchain
 
 
 def _key_document(key_material: dict, options: CompilerOptions) -> dict:
@@ -269,7 +289,8 @@ def cache_key(key_material: dict, options: CompilerOptions) -> str:
         source and templates); key order does not matter.
     options : CompilerOptions
         The compiler's resolved path and ``--version`` output and the flags enter the key, with the
-        cffi version, the Python ABI (SOABI, extension suffix), the platform and :data:`FORMAT`.
+        cffi version, the Python ABI (SOABI, extension suffix), the platform and :data:`FORMAT`;
+        with a flag such as ``-march=native`` also the host's processor (:func:`host_cpu`).
 
     Returns
     -------
