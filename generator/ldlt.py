@@ -4,9 +4,10 @@ Part of the "C printing" stage. The inertia matrix is factored numerically, at r
 written for the model's size: L D L^T (no square roots) with the reciprocals 1/D_k stored on the
 diagonal, so the substitution only multiplies. Up to :data:`STRAIGHT_LINE_MAX` coordinates the code is
 straight-line, every entry a local ``const double``: for 8 coordinates the factorisation and solve
-take 74 ns against 168 ns as loops (gcc 12 -O3, AMD EPYC; the loops' stores and reloads of single
-entries stall gcc's vectorised loads). Larger models get the loops of ``templates/ldlt_loops.c.tmpl``,
-which are as fast from about 20 coordinates on. Both write the same packed layout and return the same status.
+take 74 ns against 167 ns as loops (``benchmarks/ldlt.py``, gcc 12 -O3, AMD EPYC; the loops' stores
+and reloads of single entries stall gcc's vectorised loads). Larger models get the loops of
+``templates/ldlt_loops.c.tmpl``, which are as fast from about 20 coordinates on. Both write the same
+packed layout and return the same status.
 """
 from __future__ import annotations
 
@@ -14,8 +15,8 @@ from importlib import resources
 from string import Template
 
 STRAIGHT_LINE_MAX = 16
-"""Largest number of coordinates that gets straight-line code (measured against the loops with gcc 12
--O3: 16.5 vs 46 ns at 4, 187 vs 341 ns at 12, 375 vs 568 ns at 16, equal at 20, 1.54 vs 1.42 us at 24)."""
+"""Largest number of coordinates that gets straight-line code (``benchmarks/ldlt.py``, gcc 12 -O3:
+16 vs 41 ns at 4, 183 vs 341 ns at 12, 368 vs 566 ns at 16, equal at 20, 1.55 vs 1.42 us at 24)."""
 
 _FACTOR_DOC = ("/* In-place L D L^T factorisation of the packed lower triangle: L unit lower triangular "
                "below the\n * diagonal, 1/D on it. Returns 0, or k+1 when the k-th pivot D_k is not "
