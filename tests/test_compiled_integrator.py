@@ -319,6 +319,7 @@ def test_the_c_call_releases_the_gil(model):
     ({"max_steps": 0}, ValueError, "max_steps must be a positive integer"),
     ({"output_rate": -1.0}, ValueError, "output_rate must be a positive finite number"),
     ({"x0": np.zeros(3)}, ValueError, r"x0 has shape \(3,\)"),
+    ({"step_control": "PI"}, ValueError, r"step_control must be one of \('pi', 'scipy'\), got 'PI'"),
 ])
 def test_bad_options_are_named(model, options, error, message):
     with pytest.raises(error, match=message):
