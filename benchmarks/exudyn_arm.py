@@ -17,9 +17,9 @@ relative to its root tangent (our sum of the link's y-mode amplitudes).
 What the differences mean (measured by :func:`regime_table`, flexarm with 5 modes against Exudyn's
 finest run): with a tenth of the paper's torques and 0.05 s ramps the two agree to 6e-5 (q1), 1.4e-4
 (q2) and 0.4-0.6 % (tip deflections) of the amplitudes, the level of the two discretisations. At the
-paper's speed the deflections differ by 7 % and 4 %, growing with the square of the speed (0.25, 0.5,
-0.71, 1 times the torques: the excess over that level divided by the scale squared stays at 0.05-0.08
-for link 1): the centrifugal stiffening of Exudyn's geometrically exact beams, which the paper's
+paper's speed the deflections differ by 7 % and 4 %, growing with the square of the speed (from a
+quarter of the torques to all of them, link 1's excess over the slow level divided by the torque
+scale squared stays between 0.05 and 0.08): the centrifugal stiffening of Exudyn's geometrically exact beams, which the paper's
 linear deformation field (and so flexarm's model, MODEL.md) leaves out. The paper's sharp switches
 add the modes above both discretisations, and undamped vibrations that drift apart in phase.
 
@@ -302,9 +302,9 @@ def comparison_rows(label, ours, exudyn_runs):
             for name, run in exudyn_runs.items()]
 
 
-REGIMES = ((0.1, 0.05), (0.5, 0.05), (1.0, 0.05), (1.0, 0.0))
-"""(torque scale, ramp duration [s]) of :func:`regime_table`: slow and smooth, half and full speed
-with smooth switches, the paper's manoeuvre."""
+REGIMES = ((0.1, 0.05), (0.25, 0.05), (0.5, 0.05), (1.0, 0.05), (1.0, 0.0))
+"""(torque scale, ramp duration [s]) of :func:`regime_table`: slow and smooth (the first row is the
+reference level), faster with smooth switches, the paper's manoeuvre."""
 
 
 def regime_table(model, n_elements, step):
@@ -317,7 +317,8 @@ def regime_table(model, n_elements, step):
     lacks; sharp switches add the modes above both discretisations.
     """
     lines = ["| torques × | ramps s | max hub rate rad/s | Δq1 / max q1 | Δq2 / max q2 | Δd1 / max d1 "
-             "| Δd2 / max d2 |", "|---:|---:|---:|---:|---:|---:|---:|"]
+             "| Δd2 / max d2 | (Δd1 / max d1 - slow) / torques² |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    slow = None
     for scale, ramp in REGIMES:
         peaks = tuple(scale * p for p in experiment.PEAKS)
         result = flexarm.simulate(model, experiment.paper_torque(peaks=peaks, smoothing=ramp), experiment.T_FINAL,
@@ -326,8 +327,9 @@ def regime_table(model, n_elements, step):
         run = exudyn_paper_run(n_elements, step, 1.0, peaks=peaks, smoothing=ramp)
         amplitude = np.array([*np.degrees(np.abs(ours[0]).max(axis=0)), *(1e3 * np.abs(ours[1]).max(axis=0))])
         relative = np.array(max_differences(ours, (run["q"], run["d"]))) / amplitude
+        slow = relative[2] if slow is None else slow
         lines.append(f"| {scale:g} | {ramp:g} | {np.abs(result.qd).max():.2f} | "
-                     + " | ".join(f"{v:.1e}" for v in relative) + " |")
+                     + " | ".join(f"{v:.1e}" for v in relative) + f" | {(relative[2] - slow) / scale ** 2:.3f} |")
     return "\n".join(lines)
 
 
