@@ -21,7 +21,6 @@ import flexarm
 from flexarm import SimulationError, TorqueTable, bang_bang
 from flexarm import compiled_integrator
 from flexarm.compiled_integrator import simulate_batch, simulate_compiled
-from flexarm.simulate import output_times
 
 T_FINAL = 1.2
 RATE = 200.0

@@ -31,13 +31,7 @@ STATES = 5
 @pytest.mark.parametrize("robot_name", RIGID)
 def test_rigid_limit_equals_pinocchio(robot_name, request, built_model, rng):
     robot = request.getfixturevalue(robot_name)
-    model, reference = built_model(robot), rigid_pinocchio.pinocchio_model(robot)
-    for _ in range(STATES):
-        q, qd = random_state(robot, rng, rate=2.0)
-        tau = rng.uniform(-1.0, 1.0, robot.n_links)
-        assert relative_error(model.mass_matrix(q), rigid_pinocchio.mass_matrix(reference, q)) < 1e-10
-        assert relative_error(model.rhs(q, qd, tau), rigid_pinocchio.rhs(reference, q, qd, tau)) < 1e-10
-        assert model.energy(q, qd) == pytest.approx(rigid_pinocchio.energy(reference, q, qd), rel=1e-10)
+    rigid_pinocchio.assert_equals_pinocchio(built_model(robot), robot, rng, STATES)
 
 
 @pytest.mark.parametrize("robot_name", FLEXIBLE)

@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 
 from flexarm.modes import all_link_modes
-from reference import (ONE_LINK, dissipation_matrix, joint_indices, link_alone, modal_frequencies,
-                       random_state, relative_error)
+from reference import ONE_LINK, dissipation_matrix, joint_indices, link_alone, modal_frequencies, random_state
 from reference import rigid_pinocchio
 from reference.lagrange import kinetic_energy_quadrature, potential_energy_quadrature
 
@@ -26,13 +25,7 @@ STATES = 5
 @pytest.mark.parametrize("robot_name", RIGID)
 def test_lagrange_rigid_limit_equals_pinocchio(robot_name, request, lagrange, rng):
     robot = request.getfixturevalue(robot_name)
-    reference, model = lagrange(robot), rigid_pinocchio.pinocchio_model(robot)
-    for _ in range(STATES):
-        q, qd = random_state(robot, rng, rate=2.0)
-        tau = rng.uniform(-1.0, 1.0, robot.n_links)
-        assert relative_error(reference.mass_matrix(q), rigid_pinocchio.mass_matrix(model, q)) < 1e-10
-        assert relative_error(reference.rhs(q, qd, tau), rigid_pinocchio.rhs(model, q, qd, tau)) < 1e-10
-        assert reference.energy(q, qd) == pytest.approx(rigid_pinocchio.energy(model, q, qd), rel=1e-10)
+    rigid_pinocchio.assert_equals_pinocchio(lagrange(robot), robot, rng, STATES)
 
 
 def test_pinocchio_feels_gravity_and_velocity(spatial_rigid_4link, rng):
