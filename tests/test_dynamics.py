@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+import flexarm
 from flexarm.modes import all_link_modes
 from reference import (ONE_LINK, dissipation_matrix, joint_indices, link_alone, mass_scaling,
                        modal_frequencies, random_state, relative_error, undamped)
@@ -169,3 +170,16 @@ def test_mass_matrix_symmetric_positive_definite(robot_name, request, built_mode
         inertia = model.mass_matrix(x)
         assert np.linalg.norm(inertia - inertia.T) <= 1e-14 * np.linalg.norm(inertia)
         assert np.linalg.eigvalsh(inertia).min() > 0.0
+
+
+def test_c_functions_are_callable_directly(built_model, rng):
+    """model.ffi, model.lib, model.c_symbol: the documented way to call the extension from C-level
+    code; the raw accel gives model.accel's result and the header's status constants are there."""
+    model = built_model(flexarm.default_robot())
+    x, xd = 0.01 * rng.standard_normal(model.ndof), rng.standard_normal(model.ndof)
+    tau, out = rng.standard_normal(model.n_links), np.empty(model.ndof)
+    ptr = model.ffi.from_buffer
+    status = model.c_symbol("accel")(ptr("double[]", x), ptr("double[]", xd), ptr("double[]", tau),
+                                     ptr("double[]", model.parameters), ptr("double[]", out, require_writable=True))
+    assert status == 0 and np.array_equal(out, model.accel(x, xd, tau))
+    assert model.c_prefix == "fa_paper_2link_" and model.c_symbol("SIM_OK") == 0

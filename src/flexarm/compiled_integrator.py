@@ -136,18 +136,13 @@ def simulate_batch(model, robots_or_parameter_arrays, torque_tables, t_final, *,
     options = _options(model, method, times, t_final, h, max_step, min_step, max_steps, output_rate,
                        step_control)
     knots = _knot_arrays(tables)
-    width = _c(model, "SAMPLE_WIDTH")
+    width = model.c_symbol("SAMPLE_WIDTH")
     samples = np.zeros((n, len(times), width))
-    reports = model._ffi.new(f"{model._prefix}sim_report[]", n)
+    reports = model.ffi.new(f"{model.c_prefix}sim_report[]", n)
     _run_slices(model, (parameters, y0, *knots, rtol, atol, samples), options, reports,
                 min(threads, n))
     return [_outcome(model, s, n, reports[s], times, samples[s], options, on_failure)
             for s in range(n)]
-
-
-def _c(model, name):
-    """The C function or constant ``<prefix>name`` of the model's extension."""
-    return getattr(model._lib, model._prefix + name)
 
 
 def _run_slices(model, arrays, options, reports, threads):
@@ -164,11 +159,11 @@ def _run_slices(model, arrays, options, reports, threads):
 def _run_slice(model, start, stop, arrays, options, reports):
     """Run the simulations start .. stop-1 of the batch in one C call (the GIL is released)."""
     parameters, y0, offsets, knot_times, knot_values, zoh, rtol, atol, samples = arrays
-    ffi = model._ffi
+    ffi = model.ffi
 
     def ptr(rows, row):                 # the first double of rows[row], for a C array of rows
         return ffi.from_buffer("double[]", rows) + row * rows[0].size
-    _c(model, "simulate_batch")(
+    model.c_symbol("simulate_batch")(
         int(stop - start), ptr(parameters, start), ptr(y0, start),
         ffi.from_buffer("int[]", offsets) + start, ffi.from_buffer("double[]", knot_times),
         ffi.from_buffer("double[]", knot_values), ffi.from_buffer("int[]", zoh) + start,
@@ -180,7 +175,7 @@ def _outcome(model, index, n, report, times, rows, options, on_failure):
     """The SimulationResult of run `index`, or its SimulationError (raised or returned)."""
     stats = SolverStats(int(report.n_steps), int(report.n_rejected), int(report.n_evaluations))
     result = _result(model, times[:report.n_written], rows[:report.n_written], stats)
-    if report.status == _c(model, "SIM_OK"):
+    if report.status == model.c_symbol("SIM_OK"):
         return result
     failure = _Failure(report.t, list(report.y), _reason(model, report, options))
     message = _failure_message(model, failure, result)
@@ -194,17 +189,17 @@ def _outcome(model, index, n, report, times, rows, options, on_failure):
 def _reason(model, report, options):
     """Why a run failed, from its report's status."""
     status = report.status
-    if status == _c(model, "SIM_NOT_POSITIVE_DEFINITE"):
+    if status == model.c_symbol("SIM_NOT_POSITIVE_DEFINITE"):
         row = model.coordinates[report.pivot - 1]
         return (f"the model could not be evaluated: inertia matrix not positive definite or not "
                 f"finite (pivot {report.pivot}, row {row})")
-    if status == _c(model, "SIM_NOT_FINITE"):
+    if status == model.c_symbol("SIM_NOT_FINITE"):
         return "the acceleration or the state became non-finite"
-    if status == _c(model, "SIM_STEP_TOO_SMALL"):
-        method = next(name for name, constant in METHODS.items() if _c(model, constant) == options.method)
+    if status == model.c_symbol("SIM_STEP_TOO_SMALL"):
+        method = next(name for name, constant in METHODS.items() if model.c_symbol(constant) == options.method)
         return (f"the {method} step size fell below the minimum max(min_step = {options.min_step!r} s, "
                 f"10 ulp(t)) after {report.n_steps} steps")
-    if status == _c(model, "SIM_TOO_MANY_STEPS"):
+    if status == model.c_symbol("SIM_TOO_MANY_STEPS"):
         return f"max_steps = {options.max_steps} steps did not reach t = {options.t_end!r} s"
     raise AssertionError(f"unknown status {status} of the compiled integrator")
 
@@ -220,14 +215,14 @@ def _result(model, t, rows, stats):
 
 def _options(model, method, times, t_final, h, max_step, min_step, max_steps, output_rate, step_control):
     """The C options struct of a run."""
-    options = model._ffi.new(f"{model._prefix}sim_options *")
-    options.method = _c(model, METHODS[method])
+    options = model.ffi.new(f"{model.c_prefix}sim_options *")
+    options.method = model.c_symbol(METHODS[method])
     options.n_samples = len(times)
     options.output_rate = output_rate
     options.t_end = max(t_final, times[-1])
     options.h = h if method == "rk4" else 0.0
     options.max_step, options.min_step, options.max_steps = max_step, min_step, max_steps
-    options.step_control = _c(model, STEP_CONTROLS[step_control])
+    options.step_control = model.c_symbol(STEP_CONTROLS[step_control])
     return options
 
 

@@ -81,11 +81,16 @@ class Model:
         Names of x in MODEL.md's order (q1, d1_1, ..., q2, ...).
     ndof, n_links : int
     info : BuildInfo
+    ffi, lib
+        The extension's cffi handles, for calling its C functions directly (:meth:`c_symbol`;
+        ``ffi.new`` for the structs of ``<prefix>.h``, ``ffi.from_buffer`` for numpy arrays).
+    c_prefix : str
+        Prefix of every C name of the extension, e.g. ``"fa_paper_2link_"``.
     """
 
     def __init__(self, robot: Robot, structure: Structure, ffi, lib, prefix: str, info: BuildInfo):
         self.robot, self.structure, self.info = robot, structure, info
-        self._ffi, self._lib, self._prefix = ffi, lib, prefix
+        self.ffi, self.lib, self.c_prefix = ffi, lib, prefix
         self.ndof, self.n_links = structure.ndof, structure.n_links
         self.coordinates = structure.coordinates()
         self.joint_indices = structure.joint_indices()
@@ -96,7 +101,7 @@ class Model:
         self.parameter_names = parameter_names(structure)
         self._p = np.ascontiguousarray(parameter_values(robot, structure), dtype=float)
         self._p_ptr = ffi.from_buffer("double[]", self._p)
-        self._accel = self._c("accel")
+        self._accel = self.c_symbol("accel")
         self._accel_shapes = ((self.ndof,), (self.ndof,), (self.n_links,))
         self._local = threading.local()
 
@@ -105,11 +110,13 @@ class Model:
             yield None
             yield from link.modes
 
-    def _c(self, name: str):
-        return getattr(self._lib, self._prefix + name)
+    def c_symbol(self, name: str):
+        """The C function (or constant) ``<prefix><name>`` of the extension, e.g. ``"accel"`` or
+        ``"SIM_OK"``; the header in ``info.directory`` documents each."""
+        return getattr(self.lib, self.c_prefix + name)
 
     def _ptr(self, array: np.ndarray):
-        return self._ffi.from_buffer("double *", array)
+        return self.ffi.from_buffer("double *", array)
 
     @property
     def parameters(self) -> np.ndarray:
@@ -118,13 +125,13 @@ class Model:
 
     def with_parameters(self, robot: Robot) -> "Model":
         """The same compiled code with the physical parameters of ``robot`` (same structure)."""
-        return Model(robot, self.structure, self._ffi, self._lib, self._prefix, self.info)
+        return Model(robot, self.structure, self.ffi, self.lib, self.c_prefix, self.info)
 
     def mass_matrix(self, x) -> np.ndarray:
         """Inertia matrix I(x), shape (ndof, ndof)."""
         x = _as_vector(x, self.ndof, "x")
         out = np.empty((self.ndof, self.ndof))
-        self._c("mass_matrix")(self._ptr(x), self._p_ptr, self._ptr(out))
+        self.c_symbol("mass_matrix")(self._ptr(x), self._p_ptr, self._ptr(out))
         return out
 
     def rhs(self, x, xd, tau) -> np.ndarray:
@@ -132,7 +139,7 @@ class Model:
         x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
         tau = _as_vector(tau, self.n_links, "tau")
         out = np.empty(self.ndof)
-        self._c("rhs")(self._ptr(x), self._ptr(xd), self._ptr(tau), self._p_ptr, self._ptr(out))
+        self.c_symbol("rhs")(self._ptr(x), self._ptr(xd), self._ptr(tau), self._p_ptr, self._ptr(out))
         return out
 
     def accel(self, x, xd, tau) -> np.ndarray:
@@ -163,12 +170,12 @@ class Model:
         try:
             return self._local.buffers
         except AttributeError:
-            self._local.buffers = _CallBuffers(self._ffi, self.ndof, self.n_links)
+            self._local.buffers = _CallBuffers(self.ffi, self.ndof, self.n_links)
             return self._local.buffers
 
     def accel_into(self, x: np.ndarray, xd: np.ndarray, tau: np.ndarray, out: np.ndarray) -> None:
         """Fast path of :meth:`accel`: contiguous float64 arrays of the right sizes, no checks."""
-        pointer = self._ffi.from_buffer
+        pointer = self.ffi.from_buffer
         status = self._accel(pointer("double *", x), pointer("double *", xd), pointer("double *", tau),
                              self._p_ptr, pointer("double *", out))
         if status:
@@ -187,8 +194,8 @@ class Model:
             raise ValueError(f"x, xd and tau must have the same number of rows, got {len(x)}, {len(xd)}, "
                              f"{len(tau)}")
         out = np.empty_like(x)
-        status = self._c("accel_batch")(len(x), self._ptr(x), self._ptr(xd), self._ptr(tau), self._p_ptr,
-                                        self._ptr(out))
+        status = self.c_symbol("accel_batch")(len(x), self._ptr(x), self._ptr(xd), self._ptr(tau),
+                                              self._p_ptr, self._ptr(out))
         if status:
             row = status - 1
             try:
@@ -200,7 +207,7 @@ class Model:
     @property
     def has_jacobians(self) -> bool:
         """Whether the analytic linearisation was generated (``flexarm.build(..., jacobians=True)``)."""
-        return hasattr(self._lib, self._prefix + "linearize")
+        return hasattr(self.lib, self.c_prefix + "linearize")
 
     def accel_jacobians(self, x, xd, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Analytic d xdd/dx, d xdd/dxd (ndof, ndof) and d xdd/dtau (ndof, n_links) at one state."""
@@ -211,8 +218,8 @@ class Model:
         tau = _as_vector(tau, self.n_links, "tau")
         dx, dxd = np.empty((self.ndof, self.ndof)), np.empty((self.ndof, self.ndof))
         dtau = np.empty((self.ndof, self.n_links))
-        status = self._c("linearize")(self._ptr(x), self._ptr(xd), self._ptr(tau), self._p_ptr, self._ptr(dx),
-                                      self._ptr(dxd), self._ptr(dtau))
+        status = self.c_symbol("linearize")(self._ptr(x), self._ptr(xd), self._ptr(tau), self._p_ptr,
+                                            self._ptr(dx), self._ptr(dxd), self._ptr(dtau))
         if status:
             raise ModelEvaluationError(self._not_positive_definite(status, x))
         return dx, dxd, dtau
@@ -239,21 +246,22 @@ class Model:
         x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
         xdd = _as_vector(xdd, self.ndof, "xdd")
         out = np.empty(self.ndof)
-        self._c("inverse_dynamics")(self._ptr(x), self._ptr(xd), self._ptr(xdd), self._p_ptr, self._ptr(out))
+        self.c_symbol("inverse_dynamics")(self._ptr(x), self._ptr(xd), self._ptr(xdd), self._p_ptr,
+                                          self._ptr(out))
         return out
 
     def energy(self, x, xd) -> tuple[float, float]:
         """(kinetic, potential) energy [J]: T = 1/2 xd^T I xd, V = gravity + strain."""
         x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
         out = np.empty(2)
-        self._c("energy")(self._ptr(x), self._ptr(xd), self._p_ptr, self._ptr(out))
+        self.c_symbol("energy")(self._ptr(x), self._ptr(xd), self._p_ptr, self._ptr(out))
         return float(out[0]), float(out[1])
 
     def tip_positions(self, x) -> np.ndarray:
         """Base-frame position of each link's deformed tip, shape (n_links, 3)."""
         x = _as_vector(x, self.ndof, "x")
         out = np.empty((self.n_links, 3))
-        self._c("tip_positions")(self._ptr(x), self._p_ptr, self._ptr(out))
+        self.c_symbol("tip_positions")(self._ptr(x), self._p_ptr, self._ptr(out))
         return out
 
     def __repr__(self) -> str:
