@@ -32,7 +32,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--emit-c", type=Path, metavar="DIR", help="also write the standalone C files to DIR")
     parser.add_argument("--cc", default=None, help="C compiler (default: $CC or cc)")
     parser.add_argument("--fast-math", action="store_true",
-                        help="compile with -ffast-math: faster long sums, different rounding (a separate build)")
+                        help="compile with -ffast-math: faster long sums, different rounding, and NaN or inf "
+                             "no longer detected (the compiler assumes finite values; a separate build)")
     parser.add_argument("--native", action="store_true",
                         help="compile with -march=native: for this processor only (a separate build; "
                              "use --emit-c to compile for another)")
