@@ -110,7 +110,7 @@ def test_inverse_dynamics_inverts_accel(built_model):
 
 
 @pytest.mark.compiles
-def test_model_checks_shapes_and_reports_non_positive_definite(built_model):
+def test_model_checks_shapes_and_reports_non_positive_definite_and_non_finite(built_model):
     model = built_model(default_arm(2, 3))
     with pytest.raises(ValueError, match=r"x must have shape \(8,\), got \(7,\)"):
         model.mass_matrix(np.zeros(7))
@@ -123,6 +123,14 @@ def test_model_checks_shapes_and_reports_non_positive_definite(built_model):
         model.accel(bad, np.zeros(8), np.zeros(2))
     with pytest.raises(ModelEvaluationError, match=r"state 1 of the batch"):
         model.accel_batch(np.vstack([np.zeros(8), bad]), np.zeros((2, 8)), np.zeros((2, 2)))
+    fast = np.zeros(8)
+    fast[5] = np.inf                   # I(x) is fine; Re, hence xdd, is not
+    message = r"acceleration is not finite at q1=0, .* d2_1_dot=inf, .* tau2=0 \(the inertia matrix is"
+    for call in (model.accel, model.accel_into):
+        with pytest.raises(ModelEvaluationError, match=message):
+            call(np.zeros(8), fast, np.zeros(2), *([np.empty(8)] if call == model.accel_into else []))
+    with pytest.raises(ModelEvaluationError, match=r"state 0 of the batch: the acceleration is not finite"):
+        model.accel_batch(np.zeros((1, 8)), np.array([fast]), np.zeros((1, 2)))
 
 
 @pytest.mark.compiles

@@ -154,7 +154,7 @@ class Model:
             buffers.load(*(np.ascontiguousarray(a) for a in (x, xd, tau)))
         status = self._accel(buffers.x, buffers.xd, buffers.tau, self._p_ptr, buffers.out)
         if status:
-            raise ModelEvaluationError(self._not_positive_definite(status, x))
+            raise ModelEvaluationError(self._failure(status, x, xd, tau))
         return buffers.out_view.copy()
 
     def _exact_vectors(self, x, xd, tau) -> bool:
@@ -179,7 +179,17 @@ class Model:
         status = self._accel(pointer("double *", x), pointer("double *", xd), pointer("double *", tau),
                              self._p_ptr, pointer("double *", out))
         if status:
-            raise ModelEvaluationError(self._not_positive_definite(status, x))
+            raise ModelEvaluationError(self._failure(status, x, xd, tau))
+
+    def _failure(self, status: int, x, xd, tau) -> str:
+        """Why accel (or linearize) failed: its C status, with the state."""
+        if status <= self.ndof:
+            return self._not_positive_definite(status, x)
+        names = [*self.coordinates, *(f"{c}_dot" for c in self.coordinates),
+                 *(f"tau{j + 1}" for j in range(self.n_links))]
+        values = ", ".join(f"{n}={v:.6g}" for n, v in zip(names, [*x, *xd, *tau]))
+        return (f"the acceleration is not finite at {values} (the inertia matrix is positive definite: a "
+                f"rate or torque is not finite, or the right-hand side overflowed)")
 
     def _not_positive_definite(self, pivot: int, x) -> str:
         state = ", ".join(f"{n}={v:.6g}" for n, v in zip(self.coordinates, x))
