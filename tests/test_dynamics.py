@@ -18,9 +18,8 @@ from scipy.integrate import solve_ivp
 
 import flexarm
 from flexarm.modes import all_link_modes
-from reference import (ONE_LINK, dissipation_matrix, joint_indices, link_alone, mass_scaling,
-                       modal_frequencies, random_state, relative_error, undamped)
-from reference import rigid_pinocchio
+from reference import (ONE_LINK, assert_equals_pinocchio, dissipation_matrix, joint_indices, link_alone,
+                       mass_scaling, modal_frequencies, random_state, relative_error, undamped)
 
 pytestmark = pytest.mark.compiles
 
@@ -32,7 +31,7 @@ STATES = 5
 @pytest.mark.parametrize("robot_name", RIGID)
 def test_rigid_limit_equals_pinocchio(robot_name, request, built_model, rng):
     robot = request.getfixturevalue(robot_name)
-    rigid_pinocchio.assert_equals_pinocchio(built_model(robot), robot, rng, STATES)
+    assert_equals_pinocchio(built_model(robot), robot, rng, STATES)
 
 
 @pytest.mark.parametrize("robot_name", FLEXIBLE)

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from flexarm.modes import all_link_modes
-from reference import ONE_LINK, dissipation_matrix, joint_indices, link_alone, modal_frequencies, random_state
+from reference import (ONE_LINK, assert_equals_pinocchio, dissipation_matrix, joint_indices, link_alone,
+                       modal_frequencies, random_state)
 from reference import rigid_pinocchio
 from reference.lagrange import kinetic_energy_quadrature, potential_energy_quadrature
 
@@ -25,7 +26,7 @@ STATES = 5
 @pytest.mark.parametrize("robot_name", RIGID)
 def test_lagrange_rigid_limit_equals_pinocchio(robot_name, request, lagrange, rng):
     robot = request.getfixturevalue(robot_name)
-    rigid_pinocchio.assert_equals_pinocchio(lagrange(robot), robot, rng, STATES)
+    assert_equals_pinocchio(lagrange(robot), robot, rng, STATES)
 
 
 def test_pinocchio_feels_gravity_and_velocity(spatial_rigid_4link, rng):
@@ -84,3 +85,16 @@ def test_lagrange_equations_balance_power(robot_name, request, lagrange, rng):
         balance = complex_step_power(reference, x, xd, xdd) - (supplied - dissipated)
         assert abs(balance) < 1e-12 * scale
         assert min(abs(supplied), dissipated) > 1e3 * 1e-12 * scale  # both terms are really checked
+
+
+def test_rigid_pinocchio_reference_loads_on_its_own(planar_rigid_2link):
+    """benchmarks/bench.py loads tests/reference/rigid_pinocchio.py by its path, outside this package:
+    it must not import from the package."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parent / "reference" / "rigid_pinocchio.py"
+    spec = importlib.util.spec_from_file_location("rigid_pinocchio_alone", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.pinocchio_model(planar_rigid_2link).nq == 2

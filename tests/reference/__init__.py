@@ -128,3 +128,20 @@ def modal_frequencies(mass_matrix, rhs, ndof):
 ONE_LINK = {"flexible_1link": ("flexible_1link", 0), "paper_link1": ("paper_arm", 0),
             "paper_link2": ("paper_arm", 1)}
 """One-link cases of the modal tests: name -> (sample robot fixture, 0-based link)."""
+
+
+def assert_equals_pinocchio(evaluator, robot, rng, states=5):
+    """Assert that `evaluator` (``mass_matrix``, ``rhs`` and ``energy`` as on :class:`flexarm.Model`)
+    gives Pinocchio's rigid-limit dynamics of `robot` (:mod:`.rigid_pinocchio`) to 1e-10 at `states`
+    random states."""
+    import pytest
+
+    from . import rigid_pinocchio     # here: benchmarks load that module on its own, without this package
+
+    model = rigid_pinocchio.pinocchio_model(robot)
+    for _ in range(states):
+        q, qd = random_state(robot, rng, rate=2.0)
+        tau = rng.uniform(-1.0, 1.0, robot.n_links)
+        assert relative_error(evaluator.mass_matrix(q), rigid_pinocchio.mass_matrix(model, q)) < 1e-10
+        assert relative_error(evaluator.rhs(q, qd, tau), rigid_pinocchio.rhs(model, q, qd, tau)) < 1e-10
+        assert evaluator.energy(q, qd) == pytest.approx(rigid_pinocchio.energy(model, q, qd), rel=1e-10)

@@ -17,9 +17,6 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-import pytest
-
-from . import random_state, relative_error
 
 
 def joint_placement(robot, i):
@@ -150,15 +147,3 @@ def energy(model, q, qd):
     data = model.createData()
     return (float(pin.computeKineticEnergy(model, data, q, qd)),
             float(pin.computePotentialEnergy(model, data, q)))
-
-
-def assert_equals_pinocchio(evaluator, robot, rng, states=5):
-    """Assert that `evaluator` (``mass_matrix``, ``rhs`` and ``energy`` as on :class:`flexarm.Model`)
-    gives Pinocchio's rigid-limit dynamics of `robot` to 1e-10 at `states` random states."""
-    model = pinocchio_model(robot)
-    for _ in range(states):
-        q, qd = random_state(robot, rng, rate=2.0)
-        tau = rng.uniform(-1.0, 1.0, robot.n_links)
-        assert relative_error(evaluator.mass_matrix(q), mass_matrix(model, q)) < 1e-10
-        assert relative_error(evaluator.rhs(q, qd, tau), rhs(model, q, qd, tau)) < 1e-10
-        assert evaluator.energy(q, qd) == pytest.approx(energy(model, q, qd), rel=1e-10)
