@@ -607,7 +607,8 @@ def simulation_markdown(simulation: dict) -> str:
     body[0][0] = "compiled DOP853, PI step control (= flexarm.simulate(integrator=\"compiled\"))"
     body += exudyn_table_rows(exu, compiled)
     text = table(["simulation of 1.2 s", "median ms", "× compiled", "max rel. error vs DOP853 rtol 1e-12",
-                  "steps", "rejected", "accelerations"], body) + "\n\n" + exudyn_note(exu)
+                  "steps", "rejected", "accelerations"], body) + \
+        "\n\nThe flexarm runs take turns (one of each per round, medians over the rounds). " + exudyn_note(exu)
     load, cores = ", ".join(f"{v:.2f}" for v in batch["load_average"]), batch["cores"]
     used = batch["cpu_seconds"][cores] / batch["seconds"][cores]
     return text + (f"\n\nBatch of {batch['runs']} runs (motor mass ±20 %): 1 thread {batch['seconds'][1]:.2f} s, "

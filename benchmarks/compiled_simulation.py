@@ -2,8 +2,8 @@
 
 1. The default arm under the smoothed bang–bang torques (peaks 0.5 and 0.1 N m, switch times
    (0.25, 0.5) and (0.3, 0.6) s, ramps of 0.01 s) over 1.2 s at rtol 1e-8, atol 1e-10, 200 Hz output:
-   median wall time of the compiled DOP853 (the default, PI step-size control), DOP853 with scipy's
-   step-size control, and DOPRI5 against :func:`flexarm.simulate` driving the same compiled model
+   median wall times (the runs take turns) of the compiled DOP853 (the default, PI step-size
+   control), DOP853 with scipy's step-size control, and DOPRI5 against :func:`flexarm.simulate` driving the same compiled model
    through scipy (DOP853, the same pair as the compiled DOP853, and RK45, the same as DOPRI5), with
    each one's largest error against a DOP853 run at rtol 1e-12, its steps, rejected steps (scipy
    does not report them) and accelerations (``result.stats``); and the compiled DOP853 of the model
@@ -68,13 +68,29 @@ def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5, native=N
     for name in ("DOP853", "RK45"):
         runs[f"scipy {name}"] = lambda n=name: flexarm.simulate(model, torque, T_FINAL, method=n, rtol=RTOL,
                                                                 atol=ATOL)
+    medians = interleaved_medians({name: (run, repeat if name.startswith("compiled") else scipy_repeat)
+                                   for name, run in runs.items()})
     rows = {}
     for name, run in runs.items():
         result = run()
-        rows[name] = {"median_s": median_time(run, repeat if name.startswith("compiled") else scipy_repeat),
-                      "max_relative_error": max_relative_error(result, ref), "steps": result.stats.steps,
-                      "rejected": result.stats.rejected, "accelerations": result.stats.accelerations}
+        rows[name] = {"median_s": medians[name], "max_relative_error": max_relative_error(result, ref),
+                      "steps": result.stats.steps, "rejected": result.stats.rejected,
+                      "accelerations": result.stats.accelerations}
     return rows
+
+
+def interleaved_medians(runs: dict) -> dict:
+    """Median wall time [s] of each ``name: (function, repeat)``, the functions taking turns (one call
+    of each per round, while its repeats last), so that load from other processes on a shared
+    machine falls on all of them alike."""
+    samples = {name: [] for name in runs}
+    for round_number in range(max(repeat for _, repeat in runs.values())):
+        for name, (function, repeat) in runs.items():
+            if round_number < repeat:
+                start = time.perf_counter()
+                function()
+                samples[name].append(time.perf_counter() - start)
+    return {name: statistics.median(values) for name, values in samples.items()}
 
 
 def batch(model, runs: int, torque=TORQUE) -> dict:
