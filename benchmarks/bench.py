@@ -292,16 +292,6 @@ def python_accel(model):
     return accel
 
 
-def interleaved(functions: dict, repeat: int) -> dict:
-    """Median seconds per call of each ``name: (function, calls per timed run)``; the timed runs take
-    turns, so a change of the machine's load hits every function alike."""
-    samples = {name: [] for name in functions}
-    for _ in range(repeat):
-        for name, (function, number) in functions.items():
-            samples[name].append(median_call(function, 1, number))
-    return {name: statistics.median(times) for name, times in samples.items()}
-
-
 def relative_difference(a, b) -> float:
     """max |a - b| / max |b|."""
     return float(np.abs(np.asarray(a) - b).max() / np.abs(b).max())
@@ -333,7 +323,8 @@ def python_calls(model, states, settings: dict, pin_model=None) -> dict:
         functions["pin_aba_python_us"] = (lambda: pin.aba(pin_model, data, x, xd, tau), calls)
         theirs = pin.aba(pin_model, data, x, xd, tau)
         agreement["pin_aba_max_relative_difference"] = relative_difference(theirs, ours)
-    medians = interleaved(functions, settings["repeat"])
+    medians = compiled_simulation.interleaved_medians(
+        {name: (function, settings["repeat"], number) for name, (function, number) in functions.items()})
     return {**{name: seconds * 1e6 for name, seconds in medians.items()}, **agreement}
 
 

@@ -68,7 +68,7 @@ def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5, native=N
     for name in ("DOP853", "RK45"):
         runs[f"scipy {name}"] = lambda n=name: flexarm.simulate(model, torque, T_FINAL, method=n, rtol=RTOL,
                                                                 atol=ATOL)
-    medians = interleaved_medians({name: (run, repeat if name.startswith("compiled") else scipy_repeat)
+    medians = interleaved_medians({name: (run, repeat if name.startswith("compiled") else scipy_repeat, 1)
                                    for name, run in runs.items()})
     rows = {}
     for name, run in runs.items():
@@ -80,16 +80,17 @@ def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5, native=N
 
 
 def interleaved_medians(runs: dict) -> dict:
-    """Median wall time [s] of each ``name: (function, repeat)``, the functions taking turns (one call
-    of each per round, while its repeats last), so that load from other processes on a shared
-    machine falls on all of them alike."""
+    """Median seconds per call of each ``name: (function, repeat, calls per timed run)``, the timed runs
+    taking turns (one of each per round, while its repeats last), so that load from other processes
+    on a shared machine falls on all of them alike."""
     samples = {name: [] for name in runs}
-    for round_number in range(max(repeat for _, repeat in runs.values())):
-        for name, (function, repeat) in runs.items():
+    for round_number in range(max(repeat for _, repeat, _ in runs.values())):
+        for name, (function, repeat, number) in runs.items():
             if round_number < repeat:
                 start = time.perf_counter()
-                function()
-                samples[name].append(time.perf_counter() - start)
+                for _ in range(number):
+                    function()
+                samples[name].append((time.perf_counter() - start) / number)
     return {name: statistics.median(values) for name, values in samples.items()}
 
 

@@ -182,7 +182,7 @@ class Model:
             raise ModelEvaluationError(self._failure(status, x, xd, tau))
 
     def _failure(self, status: int, x, xd, tau) -> str:
-        """Why accel (or linearize) failed: its C status, with the state."""
+        """Why accel failed: its C status (a pivot, or ACCEL_NOT_FINITE), with the state."""
         if status <= self.ndof:
             return self._not_positive_definite(status, x)
         names = [*self.coordinates, *(f"{c}_dot" for c in self.coordinates),
