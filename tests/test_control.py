@@ -407,6 +407,18 @@ def test_lqr_state_feedback_stabilises_the_flexible_arm_in_both_integrators(mode
     assert np.abs(runs[0].x - runs[1].x).max() < 1e-6
 
 
+@pytest.mark.parametrize("q, r, message", [
+    ([[1.0, 0.5], [0.0, 1.0]], [[1.0]], "Q must be symmetric"),
+    ([[-1.0, 0.0], [0.0, 1.0]], [[1.0]], "Q must be positive semi-definite"),
+    ([[1.0, 0.0], [0.0, np.nan]], [[1.0]], "Q must be finite"),
+    (np.eye(2), [[0.0]], "R must be positive definite"),
+])
+def test_lqr_gain_refuses_weights_the_riccati_equation_cannot_use(pendulum, q, r, message):
+    gravity = pendulum_constants()[1]
+    with pytest.raises(ValueError, match=message):
+        control.lqr_gain(pendulum, q, r, x=[0.0], tau=[gravity])
+
+
 def test_settling_time_is_where_the_error_enters_the_band_for_good():
     t = np.arange(6.0)
     assert control.settling_time(t, [3.0, -2.0, 0.5, 1.5, 0.2, -0.1], 1.0) == 4.0

@@ -521,8 +521,29 @@ def lqr_gain(model, Q, R, x=None, tau=None):
     if Q.shape != a.shape or R.shape != (model.n_links, model.n_links):
         raise ValueError(f"lqr_gain: Q must have shape {a.shape} and R {(model.n_links,) * 2}, got "
                          f"{Q.shape} and {R.shape}")
-    p = scipy.linalg.solve_continuous_are(a, b, Q, R)
+    _check_weight("Q", Q, definite=False)
+    _check_weight("R", R, definite=True)
+    try:
+        p = scipy.linalg.solve_continuous_are(a, b, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ValueError(f"lqr_gain: the Riccati equation has no stabilising solution for these Q and R "
+                         f"(is every unstable or undamped mode that Q weights reachable by the torques?): "
+                         f"{exc}") from exc
     return np.linalg.solve(R, b.T @ p)
+
+
+def _check_weight(name, weight, definite):
+    """Raise ValueError unless `weight` is finite, symmetric and positive (semi-)definite, which the
+    Riccati solver needs and otherwise answers with a gain that minimises nothing."""
+    if not np.all(np.isfinite(weight)):
+        raise ValueError(f"lqr_gain: {name} must be finite, got {weight}")
+    scale = max(np.max(np.abs(weight)), np.finfo(float).tiny)
+    if np.max(np.abs(weight - weight.T)) > 1e-12 * scale:
+        raise ValueError(f"lqr_gain: {name} must be symmetric, got {weight}")
+    smallest = np.linalg.eigvalsh(weight).min()
+    if smallest <= 0 if definite else smallest < -1e-12 * scale:
+        kind = "positive definite" if definite else "positive semi-definite"
+        raise ValueError(f"lqr_gain: {name} must be {kind}, its smallest eigenvalue is {smallest:.3g}")
 
 
 def settling_time(t, error, band):
