@@ -138,6 +138,20 @@ def test_load_reads_a_build_directory_without_the_robot(built_model):
         flexarm.load(model.info.directory.parent)
 
 
+def test_the_stored_description_is_strict_json_and_keeps_a_missing_torque_limit(built_model):
+    """model.json is read by other tools too: JSON has no infinity, so a joint without a torque limit
+    is stored as null and loaded back as inf, beside a finite limit on another joint."""
+    robot = replace(SMALL, joints=(SMALL.joints[0], replace(SMALL.joints[1], torque_limit=2.5)))
+    model = built_model(robot)
+
+    def refuse(constant):
+        raise ValueError(f"model.json holds {constant}")
+
+    stored = json.loads((model.info.directory / "model.json").read_text(), parse_constant=refuse)
+    assert [j["torque_limit"] for j in stored["robot"]["joints"]] == [None, 2.5]
+    assert flexarm.load(model.info.directory).robot.joints == robot.joints
+
+
 def test_load_names_a_build_directory_of_another_flexarm_version(built_model, tmp_path):
     """A build directory made by another build format (e.g. before this one's model.json fields)
     is refused with a message saying what to do, not with a KeyError."""

@@ -14,6 +14,7 @@ import ast
 import dataclasses
 import hashlib
 import json
+import math
 from importlib import resources
 from pathlib import Path
 
@@ -137,7 +138,7 @@ def build(robot: Robot | None = None, *, build_dir: str | Path = "build",
         sources = generate_sources(structure, model_meta(robot.name, structure, key), stats, progress,
                                    STATEMENTS_PER_PART, jacobians)
         stored = {"robot": robot_to_dict(robot), "op_count": stats["op_count"]}
-        return dataclasses.replace(sources, data_files=((MODEL_FILE, json.dumps(stored, indent=1) + "\n"),))
+        return dataclasses.replace(sources, data_files=((MODEL_FILE, json.dumps(stored, indent=1, allow_nan=False) + "\n"),))
 
     built = build_model(robot.name, material, generate, Path(build_dir), options, progress)
     assert built.key == key, "the compile stage keyed the build differently from the header"
@@ -149,15 +150,22 @@ def build(robot: Robot | None = None, *, build_dir: str | Path = "build",
 
 
 def robot_to_dict(robot: Robot) -> dict:
-    """The robot description as JSON values (floats round-trip exactly through JSON)."""
-    return dataclasses.asdict(robot)
+    """The robot description as strict JSON values (floats round-trip exactly through JSON; a joint
+    without a torque limit, ``inf``, is ``null``, since JSON has no infinity)."""
+    data = dataclasses.asdict(robot)
+    for joint in data["joints"]:
+        if joint["torque_limit"] == math.inf:
+            joint["torque_limit"] = None
+    return data
 
 
 def robot_from_json(data: dict) -> Robot:
     """Inverse of :func:`robot_to_dict` (the constructors turn JSON's lists back into tuples)."""
     links = [Link(**{**link, "section": Section(**link["section"]), "modes": ModeCounts(**link["modes"])})
              for link in data["links"]]
-    return Robot(data["name"], [Joint(**j) for j in data["joints"]], links, data["gravity"],
+    joints = [Joint(**{**j, "torque_limit": math.inf if j["torque_limit"] is None else j["torque_limit"]})
+              for j in data["joints"]]
+    return Robot(data["name"], joints, links, data["gravity"],
                  data["rotary_inertia"], data["rotor_model"], data.get("geometric_stiffening", False))
 
 
