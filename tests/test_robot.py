@@ -560,6 +560,9 @@ BAD_PYTHON = [
     (lambda: Joint(torque_limit=math.nan), "Joint: torque_limit: must be a positive number (or inf: no limit), got nan"),
     (lambda: Joint(stribeck_friction=-0.3), "Joint: stribeck_friction: must be a non-negative number, got -0.3"),
     (lambda: Joint(stribeck_velocity=-0.1), "Joint: stribeck_velocity: must be a positive number, got -0.1"),
+    (lambda: Joint(coulomb_friction=0.3, stribeck_friction=0.2), "Joint: stribeck_friction: the breakaway "
+     "torque must be at least coulomb_friction (0.3), got 0.2: below it the friction would rise away from "
+     "rest, not fall as a Stribeck curve does (0: no Stribeck effect)"),
     (lambda: Joint(rotor_inertia=1e-4, joint_stiffness=math.nan),
      "Joint: joint_stiffness: must be a finite number, got nan"),
     (lambda: Joint(joint_stiffness=10.0), "Joint: joint_stiffness: an elastic joint (joint_stiffness > 0) "

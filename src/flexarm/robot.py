@@ -157,7 +157,8 @@ class Joint:
     tau_s > 0: ``-b qd - (tau_c + (tau_s - tau_c) exp(-(qd / v_s)^2)) tanh(qd / v_c)`` (the breakaway
     torque tau_s at rest, falling to tau_c over the ``stribeck_velocity`` v_s); the joint-side input
     torque saturated at ``+-torque_limit`` (inf: no limit). Inertia and friction are non-negative,
-    gear ratio, regularisation and Stribeck velocities and torque limit positive.
+    gear ratio, regularisation and Stribeck velocities and torque limit positive, and a breakaway
+    torque tau_s, when given, at least tau_c.
 
     An elastic joint (Spong's model; ``joint_stiffness`` k > 0; 0 is a rigid joint): the gear's
     output, at the motor angle m_i (the rotor angle over N, a coordinate of its own right after q_i),
@@ -187,6 +188,11 @@ class Joint:
             raise where.key("joint_stiffness").error(
                 "an elastic joint (joint_stiffness > 0) needs a rotor on its motor side: give "
                 "rotor_inertia > 0")
+        if self.has_stribeck and self.stribeck_friction < self.coulomb_friction:
+            raise where.key("stribeck_friction").error(
+                f"the breakaway torque must be at least coulomb_friction ({self.coulomb_friction!r}), "
+                f"got {self.stribeck_friction!r}: below it the friction would rise away from rest, "
+                f"not fall as a Stribeck curve does (0: no Stribeck effect)")
         if self.joint_damping != 0.0 and not self.is_elastic:
             raise where.key("joint_damping").error(
                 "joint damping acts in parallel with the joint spring: give joint_stiffness > 0 "
