@@ -349,3 +349,55 @@ def test_every_unit_of_the_fmu_has_its_base_units(exported):
 def test_an_unknown_unit_word_is_named():
     with pytest.raises(ValueError, match="unit 'N furlong': 'furlong' is not one of"):
         flexarm.fmu.base_unit("N furlong")
+
+
+# --- tunable parameters keep the description's rules ---------------------------------------------
+
+def test_every_tunable_parameter_kind_has_its_range():
+    from flexarm.parameter_table import PARAMETER_KINDS
+    tunable = {kind.name for kind in PARAMETER_KINDS if kind.tunable}
+    assert tunable == set(flexarm.fmu.TUNABLE_RANGES)
+
+
+@pytest.fixture(scope="module")
+def drive_fmu(exported):
+    """A rigid one-link arm whose joint has a geared rotor, friction and a torque limit: every kind of
+    joint parameter an FMU may tune."""
+    from flexarm.arms import default_arm
+    base = default_arm(1, 0)
+    joint = replace(base.joints[0], theta0=0.1, rotor_inertia=1e-5, gear_ratio=50.0, viscous_friction=0.01,
+                    coulomb_friction=0.02, stribeck_friction=0.05, torque_limit=2.0)
+    return exported(replace(base, name="fmu-drive-1link", joints=(joint,)))
+
+
+@pytest.mark.parametrize("name, value, rule", [
+    ("N1", 0.0, "must be a positive number"),
+    ("b1", -0.1, "must be a non-negative number"),
+    ("vc1", -1e-3, "must be a positive number"),
+    ("theta01", 4.0, "must be an angle in radians in [-pi, pi]"),
+    ("taumax1", -2.0, "must be a positive number (or inf: no limit)"),
+    ("gy", np.inf, "must be a finite number"),
+])
+def test_an_out_of_range_parameter_is_refused_by_its_rule(drive_fmu, name, value, rule):
+    model, path = drive_fmu
+    messages = []
+    fmu, refs = _instance(path, "CoSimulation", logger=messages)
+    with pytest.raises(FMICallException):
+        fmu.setReal([refs[name]], [value])
+    errors = [m[2] for m in messages if isinstance(m, tuple)]
+    assert errors and errors[-1].startswith(f"fmi2SetReal: {name} = ") and errors[-1].endswith(f": {rule}")
+    fmu.freeInstance()
+
+
+def test_in_range_parameters_are_taken_and_described_with_their_bounds(drive_fmu):
+    model, path = drive_fmu
+    variables = {v.name: v for v in fmpy.read_model_description(str(path)).modelVariables}
+    assert float(variables["N1"].min) == 0.0 and variables["N1"].max is None
+    assert float(variables["theta01"].max) == pytest.approx(np.pi, abs=1e-5)
+    assert variables["gy"].min is None
+    fmu, refs = _instance(path, "CoSimulation")
+    fmu.setReal([refs["taumax1"], refs["b1"], refs["theta01"]], [np.inf, 0.0, -np.pi])
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    assert fmu.getReal([refs["taumax1"], refs["b1"], refs["theta01"]]) == [np.inf, 0.0, -np.pi]
+    fmu.freeInstance()

@@ -27,8 +27,10 @@ tolerances of the Co-Simulation's DOP853 (``fmi2SetupExperiment``'s tolerance, w
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
+import math
 import platform
 import sys
 import uuid
@@ -44,6 +46,7 @@ from .compile import CompilerOptions, CSources, build_library
 from .parameter_table import parameter_table
 from .results import _FAMILY_UNITS as FAMILY_UNITS   # the unit of a coordinate of each family
 from .robot import FAMILIES
+from .robot_toml import ANGLE_TOLERANCE
 from .structure import c_prefix
 
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
@@ -117,6 +120,34 @@ class Variable:
     unit: str | None = None
     derivative_of: int | None = None
     dependencies: tuple[int, ...] | None = None
+    range: Range | None = None
+
+
+@dataclass(frozen=True)
+class Range:
+    """The values a tunable parameter may take: the robot description's rule for its field
+    (src/flexarm/robot.py), which the FMU checks in fmi2SetReal as :func:`flexarm.build` checks a
+    robot, so that a tuned model is one a description could have given."""
+
+    rule: str                    # the description's wording, e.g. "must be a positive number"
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False       # low itself is excluded
+    infinite: bool = False       # +inf is allowed (a torque limit: none)
+
+
+_ANY = Range("must be a finite number")
+_POSITIVE = Range("must be a positive number", 0.0, low_open=True)
+_NON_NEGATIVE = Range("must be a non-negative number", 0.0)
+_ANGLE = Range("must be an angle in radians in [-pi, pi]", -math.pi - ANGLE_TOLERANCE, math.pi + ANGLE_TOLERANCE)
+
+TUNABLE_RANGES = {
+    "d{i}": _ANY, "theta0{i}": _ANGLE, "N{i}": _POSITIVE, "b{i}": _NON_NEGATIVE, "tauc{i}": _NON_NEGATIVE,
+    "vc{i}": _POSITIVE, "taus{i}": _NON_NEGATIVE, "vs{i}": _POSITIVE,
+    "taumax{i}": Range("must be a positive number (or inf: no limit)", 0.0, low_open=True, infinite=True),
+    "k{i}": _POSITIVE, "c{i}": _NON_NEGATIVE, "gx": _ANY, "gy": _ANY, "gz": _ANY}
+"""The range of every tunable parameter kind, by name pattern (a test checks that none is missing).
+A joint stiffness stays positive: 0 would be a rigid joint, another structure."""
 
 
 def _deflections(model) -> list[tuple[int, str, tuple[int, ...]]]:
@@ -165,7 +196,7 @@ def fmu_variables(model, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL)
     for index, (entry, value) in enumerate(zip(parameter_table(model.structure).entries, model.parameters)):
         if entry.kind.tunable:
             variables.append(Variable(entry.name, entry.meaning, "PARAMETER", index, "parameter", "tunable",
-                                      "exact", float(value), entry.unit))
+                                      "exact", float(value), entry.unit, range=TUNABLE_RANGES[entry.kind.name]))
         else:
             variables.append(Variable(entry.name, entry.meaning + " (fixed: depends on the mode shapes; "
                                       "export the FMU of a new robot to change it)", "CONSTANT", index,
@@ -231,7 +262,7 @@ def _template(name: str) -> str:
 
 def _guid(model, variables, rtol: float, atol: float) -> str:
     """A GUID from everything the FMU's interface and binary depend on (the same export, the same GUID)."""
-    document = json.dumps({"model": model.info.key, "variables": [v.__dict__ for v in variables],
+    document = json.dumps({"model": model.info.key, "variables": [dataclasses.asdict(v) for v in variables],
                            "rtol": rtol, "atol": atol, "wrapper": _template("fmu.c.tmpl")}, sort_keys=True)
     return "{" + str(uuid.UUID(hashlib.sha256(document.encode()).hexdigest()[:32])) + "}"
 
@@ -244,7 +275,7 @@ def wrapper_source(model, variables, guid: str) -> str:
     for _, _, members in rows:
         modes.extend(members)
         first.append(len(modes))
-    table = ",\n".join(f'    {{"{v.name}", {v.kind}, {v.index}}}' for v in variables)
+    table = ",\n".join(f'    {{"{v.name}", {v.kind}, {v.index}, {_c_range(v.range)}}}' for v in variables)
     defaults = "\n".join(f"    {_number(value)}, /* {name} */"
                           for name, value in zip(model.parameter_names, model.parameters))
     tolerances = {v.kind: v.start for v in variables if v.kind in ("RTOL", "ATOL")}
@@ -255,6 +286,17 @@ def wrapper_source(model, variables, guid: str) -> str:
         n_deflection_modes=max(len(modes), 1), deflection_modes=", ".join(map(str, modes)) or "0",
         default_parameters=defaults or "    0.0 /* no parameters */",
         rtol=_number(tolerances["RTOL"]), atol=_number(tolerances["ATOL"]))
+
+
+def _c_range(bounds: Range | None) -> str:
+    """The range fields of a C variable_t row (a variable without a range: any finite value)."""
+    bounds = _ANY if bounds is None else bounds
+    return (f'{_c_double(bounds.low)}, {_c_double(bounds.high)}, {int(bounds.low_open)}, '
+            f'{int(bounds.infinite)}, "{bounds.rule}"')
+
+
+def _c_double(value: float) -> str:
+    return "-HUGE_VAL" if value == -math.inf else "HUGE_VAL" if value == math.inf else _number(value)
 
 
 def fmu_sources(model, variables, guid: str) -> CSources:
@@ -319,6 +361,10 @@ def _scalar_variable(reference: int, variable: Variable) -> ET.Element:
         real["unit"] = variable.unit
     if variable.derivative_of is not None:
         real["derivative"] = str(variable.derivative_of + 1)
+    if variable.range is not None and variable.range.low > -math.inf:
+        real["min"] = _number(variable.range.low)
+    if variable.range is not None and variable.range.high < math.inf:
+        real["max"] = _number(variable.range.high)
     ET.SubElement(element, "Real", real)
     return element
 
