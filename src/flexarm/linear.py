@@ -141,7 +141,11 @@ def second_order(model, x, xd=None, tau=None, method="auto") -> SecondOrder:
 
 
 def modal_analysis(model, x, xd=None, tau=None, *, locked_joints=False, method="auto") -> Modes:
-    """Natural frequencies, damping ratios and mode shapes about (x, xd, tau), joints free or locked."""
+    """Natural frequencies, damping ratios and mode shapes about (x, xd, tau), joints free or locked.
+
+    Locked joints fix the link-side angles q_i. The motor angle m_i of an elastic joint stays free:
+    its rotor rings on the joint spring against the locked link, a mode of its own beside the links'.
+    """
     system = _system(model, x, xd, tau, locked_joints, method)
     return modes_of(system)
 
