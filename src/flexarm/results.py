@@ -72,6 +72,10 @@ class SimulationResult:
     prescribed_joints : tuple[int, ...]
         The 1-based joints that followed a prescribed motion (:mod:`flexarm.prescribed`): their
         columns of tau are the torques the motion needed (:attr:`required_torques`).
+    channels : tuple of (name, unit, ndarray shape (N,))
+        Extra named outputs computed along the trajectory (e.g. strain gauges,
+        :meth:`flexarm.sensors.StrainGauges.add_to`), added by :meth:`with_channels`; written to
+        NPZ and CSV (after the other columns) and read back.
     """
 
     t: np.ndarray
@@ -86,6 +90,7 @@ class SimulationResult:
     coordinate_families: tuple[str, ...]
     stats: SolverStats | None = None
     prescribed_joints: tuple[int, ...] = ()
+    channels: tuple[tuple[str, str, np.ndarray], ...] = ()
 
     def __post_init__(self):
         joints = tuple(int(j) for j in self.prescribed_joints)
@@ -98,6 +103,20 @@ class SimulationResult:
         for name in _ARRAYS:
             object.__setattr__(self, name, _read_only(getattr(self, name)))
         _check_shapes(self)
+        object.__setattr__(self, "channels", _checked_channels(self.channels, len(self.t),
+                                                               self.csv_columns()))
+
+    def with_channels(self, channels) -> "SimulationResult":
+        """This result with extra named outputs, ``{name: (unit, values shape (N,))}``, after its own."""
+        added = tuple((name, unit, values) for name, (unit, values) in dict(channels).items())
+        return replace(self, channels=self.channels + added)
+
+    def channel(self, name: str) -> np.ndarray:
+        """The values of the extra output ``name`` (:attr:`channels`), shape (N,)."""
+        for own, _, values in self.channels:
+            if own == name:
+                return values
+        raise KeyError(f"no channel {name!r}; the result has {[c[0] for c in self.channels]}")
 
     @property
     def ndof(self) -> int:
@@ -167,14 +186,16 @@ class SimulationResult:
         n = len(self.t)
         rows = {f.name: getattr(self, f.name)[::step] for f in fields(self)
                 if isinstance(getattr(self, f.name), np.ndarray) and len(getattr(self, f.name)) == n}
-        return replace(self, stats=None, **rows)
+        channels = tuple((name, unit, values[::step]) for name, unit, values in self.channels)
+        return replace(self, stats=None, channels=channels, **rows)
 
     def save_npz(self, path):
         """Write every array and the coordinate layout to the NPZ file `path` (exact)."""
         layout = {name: np.array(getattr(self, name)) for name in _LAYOUT}
         with open(path, "wb") as f:
             np.savez(f, **{name: getattr(self, name) for name in _ARRAYS}, **layout,
-                     prescribed_joints=np.array(self.prescribed_joints, dtype=int))
+                     prescribed_joints=np.array(self.prescribed_joints, dtype=int),
+                     **_channel_arrays(self.channels, len(self.t)))
 
     @classmethod
     def load_npz(cls, path):
@@ -186,7 +207,10 @@ class SimulationResult:
             arrays = {k: data[k] for k in _ARRAYS}
             layout = {k: tuple(data[k].tolist()) for k in _LAYOUT}
             prescribed = tuple(data["prescribed_joints"].tolist()) if "prescribed_joints" in data.files else ()
-        return cls(**arrays, **layout, prescribed_joints=prescribed)
+            channels = (tuple(zip(data["channel_names"].tolist(), data["channel_units"].tolist(),
+                                  data["channel_values"]))
+                        if "channel_names" in data.files else ())
+        return cls(**arrays, **layout, prescribed_joints=prescribed, channels=channels)
 
     def csv_columns(self):
         """CSV column names with units, e.g. ``t [s]``, ``q1 [rad]``, ``tip_defl_y_1 [m]``."""
@@ -202,12 +226,13 @@ class SimulationResult:
         lateral = [np.stack([f("y"), f("z")], axis=2).reshape(len(self.t), 2 * self.n_links)
                    for f in (self.tip_deflection, self.tip_velocity)]
         data = np.column_stack([self.t, self.x, self.xd, self.tau, *lateral, self.end_effector,
-                                self.kinetic, self.potential])
+                                self.kinetic, self.potential, *(values for _, _, values in self.channels)])
         links = " ".join(str(k) for k in self.coordinate_links)
         prescribed = (f"; prescribed_joints = {' '.join(str(j) for j in self.prescribed_joints)}"
                       if self.prescribed_joints else "")
         header = (f"# {_CSV_FORMAT}: coordinate_links = {links}; coordinate_families = "
-                  f"{' '.join(self.coordinate_families)}{prescribed}\n{','.join(self.csv_columns())}")
+                  f"{' '.join(self.coordinate_families)}{prescribed}\n"
+                  f"{','.join(self.csv_columns() + [f'{n} [{u}]' for n, u, _ in self.channels])}")
         np.savetxt(path, data, fmt="%.17g", delimiter=",", header=header, comments="")
 
     @classmethod
@@ -217,15 +242,18 @@ class SimulationResult:
         links, families, prescribed = _parse_csv_meta(path, lines[0])
         header = lines[1].split(",")
         coordinates = tuple(name.split(" [")[0] for name in header[1:1 + len(links)])
-        if header != _csv_columns(coordinates, families):
+        own = _csv_columns(coordinates, families)
+        if header[:len(own)] != own:
             raise ValueError(f"{path}: CSV header does not match its layout line; expected "
-                             f"{_csv_columns(coordinates, families)}, got {header}")
+                             f"{own}, got {header[:len(own)]}")
         data = _parse_csv_rows(path, [row for row in lines[2:] if row], len(header))
-        n, m = len(links), families.count("joint")
+        n, m, e = len(links), families.count("joint"), len(own)
+        channels = tuple((*_channel_header(path, name), data[:, e + k]) for k, name in enumerate(header[e:]))
         return cls(t=data[:, 0], x=data[:, 1:1 + n], xd=data[:, 1 + n:1 + 2 * n],
-                   tau=data[:, 1 + 2 * n:1 + 2 * n + m], end_effector=data[:, -5:-2],
-                   kinetic=data[:, -2], potential=data[:, -1], coordinates=coordinates,
-                   coordinate_links=links, coordinate_families=families, prescribed_joints=prescribed)
+                   tau=data[:, 1 + 2 * n:1 + 2 * n + m], end_effector=data[:, e - 5:e - 2],
+                   kinetic=data[:, e - 2], potential=data[:, e - 1], coordinates=coordinates,
+                   coordinate_links=links, coordinate_families=families, prescribed_joints=prescribed,
+                   channels=channels)
 
 
 def _csv_columns(coordinates, families):
@@ -238,6 +266,44 @@ def _csv_columns(coordinates, families):
             + [f"tip_defl_{f}_{i} [m]" for i in links for f in "yz"]
             + [f"tip_vel_{f}_{i} [m/s]" for i in links for f in "yz"]
             + ["ee_x [m]", "ee_y [m]", "ee_z [m]", "T [J]", "V [J]"])
+
+
+_CHANNEL_HEADER = re.compile(r"^([A-Za-z_]\w*) \[([^\[\]]*)\]$")
+
+
+def _checked_channels(channels, n, columns):
+    """Validated channels: (identifier name, unit, read-only values of shape (N,)), names unique and
+    not those of the result's own CSV columns."""
+    checked, taken = [], {c.split(" [")[0] for c in columns}
+    for name, unit, values in channels:
+        if not isinstance(name, str) or not name.isidentifier() or name in taken:
+            raise ValueError(f"SimulationResult.channels: {name!r} must be a new identifier, not one of "
+                             f"the columns {sorted(taken)}")
+        if not isinstance(unit, str) or _CHANNEL_HEADER.match(f"{name} [{unit}]") is None:
+            raise ValueError(f"SimulationResult.channels[{name!r}]: the unit must be a string without "
+                             f"brackets, got {unit!r}")
+        values = _read_only(values)
+        if values.shape != (n,):
+            raise ValueError(f"SimulationResult.channels[{name!r}]: expected shape ({n},), got {values.shape}")
+        checked.append((name, unit, values))
+        taken.add(name)
+    return tuple(checked)
+
+
+def _channel_arrays(channels, n):
+    """The NPZ arrays of the channels: names, units and values (shape (channels, N))."""
+    if not channels:
+        return {}
+    return {"channel_names": np.array([c[0] for c in channels]), "channel_units": np.array([c[1] for c in channels]),
+            "channel_values": np.array([c[2] for c in channels]).reshape(len(channels), n)}
+
+
+def _channel_header(path, column):
+    """(name, unit) of an extra CSV column ``name [unit]``."""
+    match = _CHANNEL_HEADER.match(column)
+    if match is None:
+        raise ValueError(f"{path}: extra column {column!r} is not 'name [unit]'")
+    return match[1], match[2]
 
 
 def _checked_layout(coordinates, links, families):
