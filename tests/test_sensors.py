@@ -1,0 +1,281 @@
+"""Strain gauges (flexarm.sensors) against references we did not write.
+
+References: the closed form of a clamped link under a static tip load F (bending moment
+M = F (l - eta), stress sigma = -M c / I at the fibre c, Euler-Bernoulli and Timoshenko alike; the
+deflection F eta^2 (3 l - eta) / (6 EI), plus F eta / kGA for Timoshenko), the compiled model's
+strain energy along a simulated run (C code that does not use the gauges), and finite differences of
+the deflection shape. The static modal solution K delta = Phi(l)^T F is assembled here by quadrature
+from the mode shapes, not by flexarm.modal_integrals.
+
+The link is the paper's link 1 strip (aluminium, 0.5 m, 4 mm thick along y, 40 mm high along z),
+clamped at eta = 0 and free at the tip. A modal series of the curvature converges slowly: the
+amplitudes fall as 1/omega_n^2 ~ n^-4 while the curvatures grow as n^2, so the error falls as N^-2
+and is largest near the tip. 1e-6 of the root stress takes 600 modes, beyond the solver's
+MAX_MODES = 40 that the dynamics uses (those tests raise the cap: they need the shapes only), and
+holds on 0 <= eta <= 0.7 l (Euler-Bernoulli) or 0.8 l (Timoshenko). With 40 modes the error is
+0.9e-4 .. 1.3e-4 on 0 <= eta <= 0.5 l, 3.6e-4 at 0.8 l and up to 3.7e-3 just before the tip.
+"""
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.special import roots_legendre
+
+import flexarm
+from flexarm import Joint, Link, ModeCounts, Robot, Section
+from flexarm import modes as mode_solver
+from flexarm.sensors import GaugeError, GaugeSet, StrainGauges
+
+E, G, DENSITY = 70.0e9, 27.0e9, 2700.0
+THICKNESS, HEIGHT, LENGTH = 4.0e-3, 40.0e-3, 0.5     # thickness along y, height along z
+AREA, I_Z, I_Y = THICKNESS * HEIGHT, HEIGHT * THICKNESS ** 3 / 12, THICKNESS * HEIGHT ** 3 / 12
+FIBRE = THICKNESS / 2        # the +y face
+LOAD = 1.0                   # N along +y_1 at the tip
+
+
+def strip(theory, n_modes, rotary=True):
+    """A one-link robot: the strip with ``n_modes`` y modes. ``rotary=False`` drops the section's
+    rotary inertia (the statics does not depend on it; the Timoshenko modes then have no shear cut-off)."""
+    rho_i = (DENSITY * (I_Y + I_Z), DENSITY * I_Y, DENSITY * I_Z) if rotary else (0.0, 0.0, 0.0)
+    section = Section(E=E, G=G, EA=E * AREA, EI_y=E * I_Y, EI_z=E * I_Z, GJ=G * 0.3 * HEIGHT * THICKNESS ** 3,
+                      kGA_y=5 / 6 * G * AREA, kGA_z=5 / 6 * G * AREA, mass_per_length=DENSITY * AREA,
+                      rotary_inertia=rho_i)
+    link = Link(length=LENGTH, section=section, modes=ModeCounts(y=n_modes), theory=theory)
+    return Robot("strip", (Joint(),), (link,))
+
+
+def closed_form_stress(eta):
+    """sigma = -M c / I at the +y fibre, M = F (l - eta): the fibre on the side the tip moves to is
+    compressed."""
+    return -LOAD * (LENGTH - np.asarray(eta)) * FIBRE / I_Z
+
+
+def closed_form_deflection(eta, theory):
+    eta = np.asarray(eta)
+    bending = LOAD * eta ** 2 * (3 * LENGTH - eta) / (6 * E * I_Z)
+    return bending + (LOAD * eta / (5 / 6 * G * AREA) if theory == "timoshenko" else 0.0)
+
+
+def static_tip_load(modes, theory):
+    """delta solving K delta = Phi(l)^T F, K = ∫EI Psi'Psi' (+ ∫kGA (W' - Psi)(W' - Psi)) by
+    Gauss-Legendre quadrature on twice the points that resolve the highest mode."""
+    x, w = roots_legendre(2 * (48 + math.ceil(max(m.wavenumber for m in modes) * LENGTH)))
+    eta, w = LENGTH / 2 * (x + 1), LENGTH / 2 * w
+    curvature = np.array([m.rotation_d(eta) for m in modes])
+    K = E * I_Z * (curvature * w) @ curvature.T
+    if theory == "timoshenko":
+        shear = np.array([m.displacement_d(eta) - m.rotation(eta) for m in modes])
+        K += 5 / 6 * G * AREA * (shear * w) @ shear.T
+    return np.linalg.solve(K, LOAD * np.array([m.displacement(LENGTH) for m in modes]))
+
+
+def static_stress_error(robot, theory, eta):
+    """|sigma - closed form| / |sigma(0)| at eta from the gauges and the static modal solution."""
+    gauges = GaugeSet(1, "y", tuple(eta), fibre=FIBRE)
+    sensors = StrainGauges(robot, [gauges])
+    modes, columns = sensors.modes_of(gauges)
+    x = np.zeros(sensors.ndof)
+    x[list(columns)] = static_tip_load(modes, theory)
+    return np.abs(E * sensors.strain(x) - closed_form_stress(eta)) / abs(closed_form_stress(0.0))
+
+
+@pytest.mark.parametrize("theory, n_modes, holds_to", [("euler-bernoulli", 600, 0.7), ("timoshenko", 600, 0.8)])
+def test_static_tip_load_gives_mc_over_i_to_1e6(monkeypatch, theory, n_modes, holds_to):
+    """sigma = M c / I to 1e-6 of the root stress with enough modes, on 0 <= eta <= holds_to l (and 0 at
+    the free tip). The Timoshenko strip has no rotary inertia: with it, this strip's modes above the
+    shear cut-off (from mode 160 on) stop the series converging near 4e-6 (README, "Strain gauges")."""
+    monkeypatch.setattr(mode_solver, "MAX_MODES", n_modes)
+    eta = np.append(np.linspace(0.0, holds_to * LENGTH, 257), LENGTH)
+    error = static_stress_error(strip(theory, n_modes, rotary=False), theory, eta)
+    assert error.max() < 1e-6, (eta[error.argmax()], error.max())
+
+
+@pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
+def test_static_strain_converges_as_n_to_minus_2_within_the_solvers_modes(theory):
+    """With the modes the dynamics uses (up to 40, with the section's rotary inertia), doubling the
+    modes divides the error by 4 (the N^-2 of the module docstring), and the free tip reads 0."""
+    eta = np.linspace(0.0, 0.5 * LENGTH, 101)
+    errors = [static_stress_error(strip(theory, n), theory, eta).max() for n in (20, 40)]
+    assert 3.5 < errors[0] / errors[1] < 4.5, errors
+    assert errors[1] < 1.5e-4, errors     # 1.3e-4 at the root (module docstring)
+    assert static_stress_error(strip(theory, 40), theory, [LENGTH])[0] < 1e-12
+
+
+@pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
+def test_three_gauges_recover_the_static_deflection_within_the_truncation_error(theory):
+    """Three gauges (at 0.1 l, 0.4 l, 0.7 l) read the closed-form strains; the least-squares estimate
+    of the three modes gives the closed-form deflection to within twice the error of the best
+    three-mode fit of that shape (the truncation error: 0.14 % of the tip deflection; the estimate
+    0.25 %), and a shape in the modes' span exactly."""
+    robot = strip(theory, 3)
+    gauges = GaugeSet(1, "y", (0.1 * LENGTH, 0.4 * LENGTH, 0.7 * LENGTH), fibre=FIBRE)
+    sensors = StrainGauges(robot, [gauges])
+    estimate = sensors.estimate(gauges, closed_form_stress(gauges.positions) / E)
+    eta = np.linspace(0.0, LENGTH, 201)
+    exact = closed_form_deflection(eta, theory)
+    shapes = np.array([m.displacement(eta) for m in estimate.modes]).T
+    truncation = np.abs(shapes @ np.linalg.lstsq(shapes, exact, rcond=None)[0] - exact).max()
+    error = np.abs(estimate.deflection(eta) - exact).max()
+    assert error < 2.0 * truncation and truncation < 2e-3 * exact[-1], (error / exact[-1], truncation / exact[-1])
+    assert estimate.condition < 20 and float(estimate.residual) < 1e-18
+
+    delta = np.array([2.0e-3, -3.0e-4, 5.0e-5])
+    x = np.zeros(sensors.ndof)
+    x[list(estimate.coordinates)] = delta
+    history = np.array([sensors.strain(x), 0.5 * sensors.strain(x)])
+    np.testing.assert_allclose(sensors.estimate(gauges, history).delta, [delta, 0.5 * delta], rtol=1e-12)
+
+
+def test_least_squares_with_more_gauges_than_modes():
+    """Five gauges, two modes: the residual is the RMS of the strains the two modes cannot explain, and
+    noise-free strains of two modes come back exactly."""
+    robot = strip("euler-bernoulli", 2)
+    gauges = GaugeSet(1, "y", tuple(np.linspace(0.05, 0.45, 5)), fibre=-FIBRE)
+    sensors = StrainGauges(robot, [gauges])
+    x = np.zeros(sensors.ndof)
+    x[1:] = (1e-3, 2e-4)
+    estimate = sensors.estimate(gauges, sensors.strain(x))
+    np.testing.assert_allclose(estimate.delta, x[1:], rtol=1e-12)
+    assert float(estimate.residual) < 1e-12 * np.abs(sensors.strain(x)).max()
+    strains = closed_form_stress(gauges.positions) / -E
+    fit = sensors.estimate(gauges, strains)
+    rows = gauges.strain_rows(fit.modes)
+    assert math.isclose(float(fit.residual), np.sqrt(np.mean((rows @ fit.delta - strains) ** 2)), rel_tol=1e-12)
+    assert float(fit.residual) > 1e-3 * np.abs(strains).max()
+
+
+@pytest.mark.parametrize("positions, message", [
+    ((0.1, 0.3), "2 gauges cannot determine the link's 3 y modes"),
+    ((0.1, 0.3, 0.3), "do not determine the 3 modes"),
+    ((0.1, 0.3, LENGTH), "do not determine the 3 modes"),
+])
+def test_gauges_that_cannot_determine_the_modes_are_refused(positions, message):
+    robot = strip("timoshenko", 3)
+    gauges = GaugeSet(1, "y", positions, fibre=FIBRE)
+    with pytest.raises(GaugeError, match=message):
+        StrainGauges(robot, [gauges]).estimate(gauges, np.zeros(len(positions)))
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(link=0, family="y", positions=(0.1,), fibre=1e-3), "link: must be a 1-based link number"),
+    (dict(link=1, family="x", positions=(0.1,), fibre=1e-3), "family: must be one of"),
+    (dict(link=1, family="y", positions=(), fibre=1e-3), "positions: must be a non-empty"),
+    (dict(link=1, family="y", positions=(0.1, math.nan), fibre=1e-3), r"positions\[1\]: must be a finite"),
+    (dict(link=1, family="y", positions=(0.1,)), "fibre: required for y gauges"),
+    (dict(link=1, family="z", positions=(0.1,), fibre=0.0), "fibre: 0 is the neutral axis"),
+    (dict(link=1, family="axial", positions=(0.1,), fibre=1e-3), "fibre: an axial gauge reads U'"),
+    (dict(link=1, family="y", positions=(0.1,), fibre=1e-3, gauge_factor=-2.0), "gauge_factor: must be positive"),
+    (dict(link=1, family="y", positions=(0.1,), fibre=1e-3, arms=3), "arms: must be one of"),
+])
+def test_bad_gauge_sets_name_the_field(kwargs, message):
+    with pytest.raises(GaugeError, match=message):
+        GaugeSet(**kwargs)
+
+
+@pytest.mark.parametrize("gauges, message", [
+    (GaugeSet(2, "y", (0.1,), fibre=1e-3), "link: the robot has 1 links"),
+    (GaugeSet(1, "y", (0.6,), fibre=1e-3), r"positions: \[0.6\] lie outside the link"),
+    (GaugeSet(1, "z", (0.1,), fibre=1e-3), "link 1 has no z modes"),
+])
+def test_gauge_sets_that_do_not_fit_the_robot_are_refused(gauges, message):
+    with pytest.raises(GaugeError, match=message):
+        StrainGauges(strip("timoshenko", 2), [gauges])
+
+
+# --- along a simulated run --------------------------------------------------------------------------
+
+def gauss_gauges(robot, n=48):
+    """Gauge sets at n Gauss-Legendre nodes of every link and family with modes (unit fibre distance),
+    and the nodes' weights per link."""
+    x, w = roots_legendre(n)
+    sets, weights = [], []
+    for i, link in enumerate(robot.links, start=1):
+        eta = tuple(link.length / 2 * (x + 1))
+        for family, count in link.modes.items():
+            if count:
+                sets.append(GaugeSet(i, family, eta, fibre=None if family == "axial" else 1.0))
+                weights.append(link.length / 2 * w)
+    return sets, weights
+
+
+@pytest.fixture(scope="module")
+def gauged_run(flexible_2link, built_model, tmp_path_factory):
+    """flexible_2link without gravity (its potential is then the strain energy alone) driven for
+    0.05 s, with gauges at Gauss nodes of every family of both links; the run's channels read back
+    from CSV."""
+    robot = replace(flexible_2link, gravity=(0.0, 0.0, 0.0))
+    model = built_model(flexible_2link).with_parameters(robot)
+    result = flexarm.simulate(model, flexarm.constant_torque([0.4, -0.2]), 0.05, output_rate=2000.0)
+    sets, weights = gauss_gauges(robot)
+    sensors = StrainGauges(model, sets)
+    path = tmp_path_factory.mktemp("strain") / "run.csv"
+    sensors.add_to(result).save_csv(path)
+    return robot, sensors, sets, weights, result, flexarm.SimulationResult.load_csv(path)
+
+
+def test_run_strains_are_s_times_delta_and_survive_csv_and_npz(gauged_run, tmp_path):
+    robot, sensors, sets, _, result, loaded = gauged_run
+    names = [c[0] for c in loaded.channels]
+    assert names == list(sensors.names) and [c[1] for c in loaded.channels] == list(sensors.units)
+    strains = np.column_stack([loaded.channel(name) for name in names])
+    np.testing.assert_array_equal(strains, result.x @ sensors.matrix.T)
+    assert np.abs(strains).max() > 1e-4          # the run bends the links
+    loaded.save_npz(tmp_path / "run.npz")
+    again = flexarm.SimulationResult.load_npz(tmp_path / "run.npz")
+    assert [c[:2] for c in again.channels] == [c[:2] for c in loaded.channels]
+    np.testing.assert_array_equal(np.column_stack([c[2] for c in again.channels]), strains)
+    np.testing.assert_array_equal(again.every(7).channel(names[0]), strains[::7, 0])
+
+
+def test_run_strains_give_the_compiled_models_strain_energy(gauged_run):
+    """V(t) of the C code (gravity off) equals ½∫(EI kappa^2 + GJ (gamma/c)^2 + EA eps^2) of the
+    gauges' strains at Gauss nodes, plus the Timoshenko link's shear energy ½∫kGA (W' - Psi)^2 (the
+    gauges do not read shear), to 1e-10."""
+    robot, sensors, sets, weights, result, loaded = gauged_run
+    strains = result.x @ sensors.matrix.T
+    energy, start = np.zeros(len(result.t)), 0
+    for gauges, w in zip(sets, weights):
+        link = robot.links[gauges.link - 1]
+        s = link.section
+        eps = strains[:, start:start + len(gauges.positions)]
+        start += len(gauges.positions)
+        stiffness = {"y": s.EI_z, "z": s.EI_y, "torsion": s.GJ, "axial": s.EA}[gauges.family]
+        energy += 0.5 * stiffness * (eps ** 2) @ w
+        if gauges.family in "yz" and link.theory == "timoshenko":
+            modes, columns = sensors.modes_of(gauges)
+            eta = np.array(gauges.positions)
+            shear = np.array([m.displacement_d(eta) - m.rotation(eta) for m in modes]).T
+            kGA = s.kGA_y if gauges.family == "y" else s.kGA_z
+            energy += 0.5 * kGA * ((result.x[:, list(columns)] @ shear.T) ** 2) @ w
+    np.testing.assert_allclose(energy, result.potential, rtol=1e-10, atol=1e-10 * result.potential.max())
+    assert result.potential.max() > 1e-6
+
+
+def test_euler_bernoulli_bending_strain_is_minus_c_times_w_second_difference(gauged_run):
+    """On the Euler-Bernoulli link 2: eps = -c w'' with w'' the central second difference of the
+    deflection sum delta_k(t) W_k(eta) (step 1e-3 m: truncation and round-off near 1e-6)."""
+    robot, sensors, _, _, result, _ = gauged_run
+    eta, h, c = np.array([0.05, 0.2, 0.33]), 1e-3, 2.5e-3
+    gauges = GaugeSet(2, "z", tuple(eta), fibre=c)
+    strains = StrainGauges(robot, [gauges]).strain(result.x)
+    modes, columns = sensors.modes_of(gauges)
+    w = lambda x: result.x[:, list(columns)] @ np.array([m.displacement(x) for m in modes])
+    second = (w(eta + h) - 2 * w(eta) + w(eta - h)) / h ** 2
+    np.testing.assert_allclose(strains, -c * second, rtol=0, atol=1e-5 * np.abs(strains).max())
+
+
+def test_run_deflection_estimated_from_the_gauges_is_the_runs(gauged_run):
+    """Link 2's y modes estimated from three gauges along the run are the run's coordinates, and the
+    estimated tip deflection is the result's tip_deflection (the modes' tip values are 1)."""
+    robot, sensors, _, _, result, _ = gauged_run
+    gauges = GaugeSet(2, "y", (0.05, 0.15, 0.3), fibre=0.75e-3, gauge_factor=2.1, arms=2)
+    paper = StrainGauges(robot, [gauges])
+    estimate = paper.estimate(gauges, paper.strain(result.x))
+    np.testing.assert_allclose(estimate.delta, result.x[:, list(estimate.coordinates)], rtol=0,
+                               atol=1e-12 * np.abs(result.x[:, list(estimate.coordinates)]).max())
+    np.testing.assert_allclose(estimate.deflection(robot.links[1].length), result.tip_deflection("y")[:, 1],
+                               rtol=0, atol=1e-12 * np.abs(result.tip_deflection("y")[:, 1]).max())
+    np.testing.assert_allclose(paper.bridge_output(result.x), 2.1 * 2 / 4 * paper.strain(result.x), rtol=1e-15)
+    assert [name for name in paper.channels(result)] == ["eps2y_1", "eps2y_2", "eps2y_3", "eps2y_1_bridge",
+                                                         "eps2y_2_bridge", "eps2y_3_bridge"]
