@@ -279,3 +279,20 @@ def test_run_deflection_estimated_from_the_gauges_is_the_runs(gauged_run):
     np.testing.assert_allclose(paper.bridge_output(result.x), 2.1 * 2 / 4 * paper.strain(result.x), rtol=1e-15)
     assert [name for name in paper.channels(result)] == ["eps2y_1", "eps2y_2", "eps2y_3", "eps2y_1_bridge",
                                                          "eps2y_2_bridge", "eps2y_3_bridge"]
+
+
+def test_bad_channels_are_refused(gauged_run):
+    result = gauged_run[4]
+    n = len(result.t)
+    for channels, message in (({"q1": ("rad", np.zeros(n))}, "'q1' must be a new identifier"),
+                              ({"tip_defl_y_1": ("m", np.zeros(n))}, "must be a new identifier"),
+                              ({"a b": ("m", np.zeros(n))}, "must be a new identifier"),
+                              ({"s": ("[m]", np.zeros(n))}, "the unit must be a string without brackets"),
+                              ({"s": ("m", np.zeros(n + 1))}, rf"expected shape \({n},\)")):
+        with pytest.raises(ValueError, match=message):
+            result.with_channels(channels)
+    once = result.with_channels({"s": ("m", np.zeros(n))})
+    with pytest.raises(ValueError, match="'s' must be a new identifier"):
+        once.with_channels({"s": ("m", np.ones(n))})
+    with pytest.raises(KeyError, match="no channel 'x'"):
+        once.channel("x")
