@@ -277,6 +277,10 @@ def test_run_deflection_estimated_from_the_gauges_is_the_runs(gauged_run):
     np.testing.assert_allclose(estimate.deflection(robot.links[1].length), result.tip_deflection("y")[:, 1],
                                rtol=0, atol=1e-12 * np.abs(result.tip_deflection("y")[:, 1]).max())
     np.testing.assert_allclose(paper.bridge_output(result.x), 2.1 * 2 / 4 * paper.strain(result.x), rtol=1e-15)
+    both = StrainGauges(robot, [GaugeSet(1, "z", (0.1,), fibre=1e-3), gauges])
+    np.testing.assert_allclose(both.strain(result.x)[:, both.rows_of(gauges)], paper.strain(result.x), rtol=1e-14)
+    with pytest.raises(GaugeError, match="is not one of this StrainGauges' gauge sets"):
+        paper.rows_of(GaugeSet(1, "z", (0.1,), fibre=1e-3))
     assert [name for name in paper.channels(result)] == ["eps2y_1", "eps2y_2", "eps2y_3", "eps2y_1_bridge",
                                                          "eps2y_2_bridge", "eps2y_3_bridge"]
 

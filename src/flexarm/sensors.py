@@ -250,6 +250,15 @@ class StrainGauges:
         rows[:, columns] = gauges.strain_rows(modes)
         return rows
 
+    def rows_of(self, gauges: GaugeSet) -> slice:
+        """The rows of :attr:`matrix` (the columns of :meth:`strain`) of one of :attr:`gauge_sets`."""
+        start = 0
+        for g in self.gauge_sets:
+            if g == gauges:
+                return slice(start, start + len(g.positions))
+            start += len(g.positions)
+        raise GaugeError(f"rows_of: {gauges!r} is not one of this StrainGauges' gauge sets")
+
     def strain(self, x) -> np.ndarray:
         """The gauges' strains at x of shape (ndof,) or (N, ndof): shape (gauges,) or (N, gauges)."""
         x = np.asarray(x, dtype=float)
