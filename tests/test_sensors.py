@@ -13,7 +13,7 @@ amplitudes fall as 1/omega_n^2 ~ n^-4 while the curvatures grow as n^2, so the e
 and is largest near the tip. 1e-6 of the root stress takes 600 modes, beyond the solver's
 MAX_MODES = 40 that the dynamics uses (those tests raise the cap: they need the shapes only), and
 holds on 0 <= eta <= 0.7 l (Euler-Bernoulli) or 0.8 l (Timoshenko). With 40 modes the error is
-0.9e-4 .. 1.3e-4 on 0 <= eta <= 0.5 l, 3.6e-4 at 0.8 l and up to 3.7e-3 just before the tip.
+at most 1.3e-4 on 0 <= eta <= 0.5 l, 2.8e-4 near 0.8 l and up to 3.7e-3 just before the tip.
 """
 import math
 from dataclasses import replace
