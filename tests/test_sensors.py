@@ -127,6 +127,24 @@ def test_three_gauges_recover_the_static_deflection_within_the_truncation_error(
     np.testing.assert_allclose(sensors.estimate(gauges, history).delta, [delta, 0.5 * delta], rtol=1e-12)
 
 
+def test_condition_number_bounds_the_estimates_sensitivity_to_noise(rng):
+    """||d delta|| / ||delta|| <= cond(S_g) ||d eps|| / ||eps|| (the perturbation bound of a square
+    system), for strains with 1e-3 relative noise on the paper's arm's link 1 (a motor at its tip)."""
+    robot = flexarm.default_robot()
+    gauges = GaugeSet(1, "y", (0.075, 0.25, 0.45), fibre=2.0e-3)
+    sensors = StrainGauges(robot, [gauges])
+    x = np.zeros(sensors.ndof)
+    clean = sensors.estimate(gauges, np.zeros(3))
+    x[list(clean.coordinates)] = (5e-3, -2e-4, 3e-5)
+    eps = sensors.strain(x)
+    for _ in range(20):
+        noise = rng.standard_normal(3)
+        noise *= 1e-3 * np.linalg.norm(eps) / np.linalg.norm(noise)
+        estimate = sensors.estimate(gauges, eps + noise)
+        delta = x[list(estimate.coordinates)]
+        assert np.linalg.norm(estimate.delta - delta) / np.linalg.norm(delta) <= estimate.condition * 1e-3 * (1 + 1e-9)
+
+
 def test_least_squares_with_more_gauges_than_modes():
     """Five gauges, two modes: the residual is the RMS of the strains the two modes cannot explain, and
     noise-free strains of two modes come back exactly."""

@@ -30,7 +30,7 @@ strain and cancels the axial strain and temperature; 4: full bridge). SymPy is n
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from numbers import Real
 
 import numpy as np
@@ -88,7 +88,7 @@ class GaugeSet:
     fibre: float | None = None
     gauge_factor: float | None = None
     arms: int = 1
-    name: str | None = field(default=None)
+    name: str | None = None
 
     def __post_init__(self):
         where = f"GaugeSet(link={self.link!r}, family={self.family!r})"
