@@ -103,8 +103,7 @@ class SimulationResult:
         for name in _ARRAYS:
             object.__setattr__(self, name, _read_only(getattr(self, name)))
         _check_shapes(self)
-        object.__setattr__(self, "channels", _checked_channels(self.channels, len(self.t),
-                                                               self.csv_columns()))
+        object.__setattr__(self, "channels", _checked_channels(self.channels, len(self.t), self.csv_columns))
 
     def with_channels(self, channels) -> "SimulationResult":
         """This result with extra named outputs, ``{name: (unit, values shape (N,))}``, after its own."""
@@ -273,8 +272,10 @@ _CHANNEL_HEADER = re.compile(r"^([A-Za-z_]\w*) \[([^\[\]]*)\]$")
 
 def _checked_channels(channels, n, columns):
     """Validated channels: (identifier name, unit, read-only values of shape (N,)), names unique and
-    not those of the result's own CSV columns."""
-    checked, taken = [], {c.split(" [")[0] for c in columns}
+    not those of the result's own CSV columns (``columns()``, asked only when there are channels)."""
+    if not channels:
+        return ()
+    checked, taken = [], {c.split(" [")[0] for c in columns()}
     for name, unit, values in channels:
         if not isinstance(name, str) or not name.isidentifier() or name in taken:
             raise ValueError(f"SimulationResult.channels: {name!r} must be a new identifier, not one of "
