@@ -84,7 +84,7 @@ def static_stress_error(robot, theory, eta):
 def test_static_tip_load_gives_mc_over_i_to_1e6(monkeypatch, theory, n_modes, holds_to):
     """sigma = M c / I to 1e-6 of the root stress with enough modes, on 0 <= eta <= holds_to l (and 0 at
     the free tip). The Timoshenko strip has no rotary inertia: with it, this strip's modes above the
-    shear cut-off (from mode 160 on) stop the series converging near 4e-6 (README, "Strain gauges")."""
+    shear cut-off (from mode 160 on) make the series stall near 4e-6 (README, "Strain gauges")."""
     monkeypatch.setattr(mode_solver, "MAX_MODES", n_modes)
     eta = np.append(np.linspace(0.0, holds_to * LENGTH, 257), LENGTH)
     error = static_stress_error(strip(theory, n_modes, rotary=False), theory, eta)
