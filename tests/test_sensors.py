@@ -310,6 +310,7 @@ def test_bad_channels_are_refused(gauged_run):
                               ({"tip_defl_y_1": ("m", np.zeros(n))}, "must be a new identifier"),
                               ({"a b": ("m", np.zeros(n))}, "must be a new identifier"),
                               ({"s": ("[m]", np.zeros(n))}, "the unit must be a string without brackets"),
+                              ({"s": ("N, m", np.zeros(n))}, "without brackets or commas"),
                               ({"s": ("m", np.zeros(n + 1))}, rf"expected shape \({n},\)")):
         with pytest.raises(ValueError, match=message):
             result.with_channels(channels)

@@ -267,7 +267,7 @@ def _csv_columns(coordinates, families):
             + ["ee_x [m]", "ee_y [m]", "ee_z [m]", "T [J]", "V [J]"])
 
 
-_CHANNEL_HEADER = re.compile(r"^([A-Za-z_]\w*) \[([^\[\]]*)\]$")
+_CHANNEL_HEADER = re.compile(r"^([A-Za-z_]\w*) \[([^\[\],]*)\]$")
 
 
 def _checked_channels(channels, n, columns):
@@ -282,7 +282,7 @@ def _checked_channels(channels, n, columns):
                              f"the columns {sorted(taken)}")
         if not isinstance(unit, str) or _CHANNEL_HEADER.match(f"{name} [{unit}]") is None:
             raise ValueError(f"SimulationResult.channels[{name!r}]: the unit must be a string without "
-                             f"brackets, got {unit!r}")
+                             f"brackets or commas, got {unit!r}")
         values = _read_only(values)
         if values.shape != (n,):
             raise ValueError(f"SimulationResult.channels[{name!r}]: expected shape ({n},), got {values.shape}")
