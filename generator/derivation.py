@@ -50,7 +50,7 @@ removes a third of the dynamics' operations.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import sympy as sp
 
@@ -86,6 +86,9 @@ class Derivation:
     inputs: Inputs
     assignments: tuple[tuple[sp.Symbol, sp.Expr], ...]
     outputs: dict
+    recursion: object = field(default=None, compare=False, repr=False)
+    """The derivator that recorded the assignments: its named matrices by frame and coordinate (T,
+    dT, EA, B5, TN, ...), for the derivations built on this one (.inverse_dynamics); None otherwise."""
 
 
 class _Recorder:
@@ -594,12 +597,14 @@ class _Derivator:
     def rotors(self):
         """The rotors' terms of I and Re (docs/model.md, "Drives"): ``self.rotor_inertia[(a, b)]``
         (a >= b) and ``self.rotor_force[a]``; the reduced model only adds ``N^2 J_m`` to the diagonal
-        of the coordinate the rotor turns with (q_i, or m_i of an elastic joint)."""
-        self.rotor_inertia, self.rotor_force = {}, {}
+        of the coordinate the rotor turns with (q_i, or m_i of an elastic joint). Each rotor's part of
+        I is ``J G G^T``: ``self.rotor_gains`` lists its (J, {a: G_a}), for I xdd = J G (G . xdd)."""
+        self.rotor_inertia, self.rotor_force, self.rotor_gains = {}, {}, []
         for lk in (lk for lk in self.links if lk.link.has_rotor):
             if self.structure.rotor_model == "reduced":
                 spun = lk.offset if lk.motor is None else lk.motor
                 self.rotor_inertia[(spun, spun)] = lk.param("N{i}") ** 2 * lk.param("Jm{i}")
+                self.rotor_gains.append((self.rotor_inertia[(spun, spun)], {spun: sp.Integer(1)}))
             else:
                 self.complete_rotor(lk)
 
@@ -625,6 +630,7 @@ class _Derivator:
         moving = {s: _axis_rate(rot, jac) for s, jac in self.dT[i].items()}
         gains = {s: rec.scalar(f"G{i}_{s}", moving.get(s, 0) + constant.get(s, 0))
                  for s in sorted(set(moving) | set(constant))}
+        self.rotor_gains.append((jm, gains))
         for s in gains:
             jac = self.dT[i].get(s)
             gyroscopic = 0 if jac is None else _axis_rate(rate, jac) - _axis_rate(jac, rate)
@@ -748,7 +754,7 @@ class _Derivator:
         outputs = {"Re": self.right_hand_side(), "I": self.inertia(), "V": [self.potential()],
                    "tips": self.tips()}
         self.params.check_all_used()
-        return Derivation(self.structure, self.inputs, tuple(self.rec.assignments), outputs)
+        return Derivation(self.structure, self.inputs, tuple(self.rec.assignments), outputs, recursion=self)
 
 
 def derive(structure: Structure) -> Derivation:

@@ -21,6 +21,8 @@ ROUTINES = {
     "mass_matrix": (("x", "p"), ("I",)),
     "potential": (("x", "p"), ("V",)),
     "tips": (("x", "p"), ("tips",)),
+    # from the residual derivation (.inverse_dynamics): r = I xdd - Re by the acceleration recursion
+    "residual": (("x", "xd", "xdd", "tau", "p"), ("r",)),
     # from the Jacobian derivation (.jacobian): d(I xdd - Re)/dx and /dxd, row-major
     "linearise": (("x", "xd", "xdd", "tau", "p"), ("drdx", "drdxd")),
 }

@@ -1,0 +1,140 @@
+"""Inverse dynamics by a recursion over the frames' accelerations: derivation -> r = I(x) xdd - Re.
+
+A branch of the pipeline's "symbolic derivation" stage, for the linearisation (:mod:`.jacobian`). In
+comes a :class:`~.derivation.Derivation` of :func:`.derivation.derive` (its named matrices are read
+through ``derivation.recursion``); out comes a :class:`~.derivation.Derivation` over
+:class:`ResidualInputs` (the accelerations ``xdd`` join the inputs) whose output ``r`` is the
+inverse-dynamics residual, with I(x) xdd built without I.
+
+The Gibbs–Appell equations are sums over the links of traces with the *total* accelerations of the
+frames, T_ddot_i = T_ddot_v,i + Ta_i, Ta_i = sum_s dT_i/dx_s xdd_s; I(x) collects the xdd part and Re
+the rest. Carried through the recursion the way the recursive Newton–Euler form of inverse dynamics
+carries them (docs/model.md, "Inverse dynamics"), the xdd part costs O(n) 4x4 products instead of
+the O(ndof^2) entries of I times xdd (b(s) the first frame coordinate s moves):
+  forward   Ta_i = Ta_{i-1} E_{i-1} A_i + sum_{s: b(s) = i} xdd_s dT_i/dx_s            (Ta_0 = 0)
+  backward  Qa_i = B5_i Ta_i^T + sum_f deltadd_if (T_i N_if^T)^T + E_i A_{i+1} Qa_{i+1}
+  rows      (I xdd)_s = 2 Tr(dT_b/dx_s Qa_b),  b = b(s),
+            plus for mode f of link h  2 Tr(Ta_h (T_h N_hf^T)^T) + 2 Tr(T_h Ndd_hf T_h^T)
+            + 2 sum_k C4_hkf deltadd_hk, with Ndd_hf = sum_k deltadd_hk C1_hkf (stiffening's part included),
+            plus for each rotor  J G_s (G . xdd)  (its part J G G^T of I).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from .derivation import Derivation, _Recorder, _trace_product_t
+
+
+@dataclass(frozen=True)
+class ResidualInputs:
+    """The symbols the residual reads: state, velocity, acceleration, torque, parameters."""
+
+    x: tuple[sp.Symbol, ...]
+    xd: tuple[sp.Symbol, ...]
+    xdd: tuple[sp.Symbol, ...]
+    tau: tuple[sp.Symbol, ...]
+    p: tuple[sp.Symbol, ...]
+
+
+def make_residual_inputs(derivation: Derivation) -> ResidualInputs:
+    """The derivation's inputs plus the accelerations ``xdd_0..`` (one per coordinate)."""
+    inputs = derivation.inputs
+    xdd = sp.symbols(f"xdd_0:{len(inputs.x)}", real=True, cls=sp.Dummy)
+    return ResidualInputs(x=inputs.x, xd=inputs.xd, xdd=xdd, tau=inputs.tau, p=inputs.p)
+
+
+def _mode_accelerations(d, xdd) -> dict:
+    """{link h: [deltadd_h1, ...]}: the accelerations of each link's modal coordinates."""
+    modes = {lk.i: [] for lk in d.links}
+    for s in (s for s in d.coords if s.mode is not None):
+        modes[s.link].append(xdd[s.index])
+    return modes
+
+
+def _frame_accelerations(d, rec: _Recorder, xdd) -> dict:
+    """Ta_i, the part of T_ddot_i linear in xdd, for every frame i (forward pass)."""
+    accelerations = {}
+    for i in range(1, d.n + 1):
+        ta = sp.zeros(4, 4) if i == 1 else accelerations[i - 1] * d.EA[i - 1]
+        for s in (s for s in d.coords if s.start == i):
+            ta += xdd[s.index] * d.dT[i][s.index]
+        accelerations[i] = rec.matrix(f"Ta{i}", ta)
+    return accelerations
+
+
+def _acceleration_moments(d, rec: _Recorder, accelerations: dict, modes: dict) -> dict:
+    """Qa_i, the part of the backward sums Q_i linear in xdd (backward pass)."""
+    moments = {}
+    for i in range(d.n, 0, -1):
+        qa = d.B5[i] * accelerations[i].T
+        for deltadd, tn in zip(modes[i], d.TN[i]):
+            qa += deltadd * tn.T
+        if i < d.n:
+            qa += d.EA[i] * moments[i + 1]
+        moments[i] = rec.matrix(f"Qa{i}", qa)
+    return moments
+
+
+def _own_link_inertia(d, rec: _Recorder, s, accelerations: dict, modes: dict) -> sp.Expr:
+    """The xdd part of eq. 67's inertial terms of mode f of link h (row s): the frames' acceleration
+    against N_hf, the link's own modal accelerations against C1 (and C4, "paper")."""
+    h, f, lk = s.link, s.mode, d.links[s.link - 1]
+    deltadd = modes[h]
+    own = sum((a * lk.c1_full(k, f) for k, a in enumerate(deltadd)), sp.zeros(4, 4))
+    own = rec.matrix(f"Ndd{h}_{f + 1}", own)
+    c4 = sum(a * lk.c4(k, f) for k, a in enumerate(deltadd))
+    return (2 * _trace_product_t(accelerations[h], d.TN[h][f]) + 2 * _trace_product_t(d.T[h] * own, d.T[h])
+            + 2 * c4)
+
+
+def inertial_forces(derivation: Derivation, xdd, rec: _Recorder) -> list[sp.Expr]:
+    """I(x) xdd, one entry per coordinate, from the recursion over the frames' accelerations; the
+    intermediates Ta, Qa, Ndd, Wa are recorded in ``rec``."""
+    d = derivation.recursion
+    if d is None:
+        raise ValueError("derivation.recursion is None: the recursion over the accelerations needs the "
+                         "derivator's matrices (a Derivation from derive())")
+    modes = _mode_accelerations(d, xdd)
+    accelerations = _frame_accelerations(d, rec, xdd)
+    moments = _acceleration_moments(d, rec, accelerations, modes)
+    forces = []
+    for s in d.coords:
+        value = sp.Integer(0)
+        if s.start <= d.n:
+            value += 2 * _trace_product_t(d.dT[s.start][s.index], moments[s.start].T)
+        if s.mode is not None:
+            value += _own_link_inertia(d, rec, s, accelerations, modes)
+        forces.append(value)
+    for k, (inertia, gains) in enumerate(d.rotor_gains):
+        spin = rec.scalar(f"Wa{k}", sp.Add(*[g * xdd[a] for a, g in gains.items()]))
+        for a, g in gains.items():
+            forces[a] += inertia * g * spin
+    return forces
+
+
+def residual_derivation(derivation: Derivation) -> Derivation:
+    """The inverse-dynamics residual r(x, xd, xdd, tau) = I(x) xdd - Re(x, xd, tau).
+
+    Parameters
+    ----------
+    derivation : Derivation
+        From :func:`.derivation.derive` (its ``recursion`` and its output ``Re`` are used).
+
+    Returns
+    -------
+    Derivation
+        Inputs :class:`ResidualInputs`; the original assignments followed by the recursion's and the
+        residual's (``Re_k``, ``r_k``); outputs those of ``derivation`` and ``r``, one entry per
+        coordinate.
+    """
+    if "Re" not in derivation.outputs:
+        raise ValueError("derivation.outputs lacks Re: the residual I xdd - Re needs it")
+    inputs = make_residual_inputs(derivation)
+    rec = _Recorder()
+    forces = inertial_forces(derivation, inputs.xdd, rec)
+    re = [rec.scalar(f"Re_{k}", e) for k, e in enumerate(derivation.outputs["Re"])]
+    residual = [rec.scalar(f"r_{k}", f - e) for k, (f, e) in enumerate(zip(forces, re))]
+    return Derivation(derivation.structure, inputs, tuple(derivation.assignments) + tuple(rec.assignments),
+                      dict(derivation.outputs, r=residual))
