@@ -64,48 +64,76 @@ def _frame_accelerations(d, rec: _Recorder, xdd) -> dict:
     return accelerations
 
 
-def _acceleration_moments(d, rec: _Recorder, accelerations: dict, modes: dict) -> dict:
-    """Qa_i, the part of the backward sums Q_i linear in xdd (backward pass)."""
+def _total_accelerations(d, rec: _Recorder, accelerations: dict) -> dict:
+    """Tt_i = T_ddot_v,i + Ta_i: the frames' total accelerations."""
+    return {i: rec.matrix(f"Tt{i}", d.Tddv[i] + accelerations[i]) for i in accelerations}
+
+
+def _total_moments(d, rec: _Recorder, total: dict, modes: dict) -> dict:
+    """Qt_i: the backward sums Q_i of the derivation with the total accelerations, and gravity's
+    -1/2 P_i g^T in them (g^T J P = Tr(J P g^T)), so that each row is a single trace (backward pass)."""
     moments = {}
     for i in range(d.n, 0, -1):
-        qa = d.B5[i] * accelerations[i].T
+        lk = d.links[i - 1]
+        qt = d.B5[i] * total[i].T + 2 * d.B4[i] * d.Td[i].T - lk.rbar() * d.gravity.T / 2
+        if lk.shortening:
+            qt += rec.matrix(f"Bvt{i}", lk.shortening.bv()) * d.T[i].T
         for deltadd, tn in zip(modes[i], d.TN[i]):
-            qa += deltadd * tn.T
+            qt += deltadd * tn.T
         if i < d.n:
-            qa += d.EA[i] * moments[i + 1]
-        moments[i] = rec.matrix(f"Qa{i}", qa)
+            qt += d.EA[i] * moments[i + 1]
+        moments[i] = rec.matrix(f"Qt{i}", qt)
     return moments
 
 
-def _own_link_inertia(d, rec: _Recorder, s, accelerations: dict, modes: dict) -> sp.Expr:
-    """The xdd part of eq. 67's inertial terms of mode f of link h (row s): the frames' acceleration
-    against N_hf, the link's own modal accelerations against C1 (and C4, "paper")."""
+def _moved_frames(d, s, moments: dict) -> sp.Expr:
+    """2 Tr((dT_b/dx_s) Qt_b), b = start(s): inertia and gravity of the frames s moves."""
+    if s.start > d.n:
+        return sp.Integer(0)
+    return 2 * _trace_product_t(d.dT[s.start][s.index], moments[s.start].T)
+
+
+def _own_link(d, rec: _Recorder, s, total: dict, modes: dict) -> sp.Expr:
+    """Eq. 67's terms of mode f of link h (row s), with the total accelerations: the frame's against
+    N_hf, the modal ones against C1 (and C4, "paper"); gravity, stiffness and damping."""
     h, f, lk = s.link, s.mode, d.links[s.link - 1]
     deltadd = modes[h]
     own = sum((a * lk.c1_full(k, f) for k, a in enumerate(deltadd)), sp.zeros(4, 4))
+    if lk.shortening:
+        own += lk.shortening.bv_mode(f)
     own = rec.matrix(f"Ndd{h}_{f + 1}", own)
     c4 = sum(a * lk.c4(k, f) for k, a in enumerate(deltadd))
-    return (2 * _trace_product_t(accelerations[h], d.TN[h][f]) + 2 * _trace_product_t(d.T[h] * own, d.T[h])
-            + 2 * c4)
+    inertial = (2 * _trace_product_t(total[h], d.TN[h][f])
+                + 2 * _trace_product_t(2 * d.Td[h] * d.Nd[h][f] + d.T[h] * own, d.T[h]) + 2 * c4)
+    elastic = sum(lk.delta[k] * lk.pair("K_{i}_{k}_{j}", k, f)
+                  + lk.delta_dot[k] * lk.pair("D_{i}_{k}_{j}", k, f) for k in range(len(lk.delta)))
+    return inertial - (d.gravity.T * d.T[h] * lk.rbar_partial(f))[0, 0] + elastic
 
 
-def inertial_forces(derivation: Derivation, xdd, rec: _Recorder) -> list[sp.Expr]:
-    """I(x) xdd, one entry per coordinate, from the recursion over the frames' accelerations; the
-    intermediates Ta, Qa, Ndd, Wa are recorded in ``rec``."""
+def _joint_inputs(d, s) -> sp.Expr:
+    """The torques on the row of joint or motor coordinate s: the drive's, the elastic joint's spring."""
+    lk = d.links[s.link - 1]
+    if lk.motor is None:
+        return d.joint_input(lk)
+    if s.motor:
+        return d.joint_input(lk) - d.spring_torque(lk)
+    return d.spring_torque(lk)
+
+
+def residual_forces(derivation: Derivation, xdd, rec: _Recorder) -> list[sp.Expr]:
+    """r = I(x) xdd - Re(x, xd, tau), one entry per coordinate, by the recursion over the frames'
+    accelerations; the intermediates Ta, Tt, Qt, Ndd, Wa (and Bvt) are recorded in ``rec``."""
     d = derivation.recursion
     if d is None:
         raise ValueError("derivation.recursion is None: the recursion over the accelerations needs the "
                          "derivator's matrices (a Derivation from derive())")
     modes = _mode_accelerations(d, xdd)
-    accelerations = _frame_accelerations(d, rec, xdd)
-    moments = _acceleration_moments(d, rec, accelerations, modes)
+    total = _total_accelerations(d, rec, _frame_accelerations(d, rec, xdd))
+    moments = _total_moments(d, rec, total, modes)
     forces = []
     for s in d.coords:
-        value = sp.Integer(0)
-        if s.start <= d.n:
-            value += 2 * _trace_product_t(d.dT[s.start][s.index], moments[s.start].T)
-        if s.mode is not None:
-            value += _own_link_inertia(d, rec, s, accelerations, modes)
+        value = _moved_frames(d, s, moments) - d.rotor_force.get(s.index, 0)
+        value += _own_link(d, rec, s, total, modes) if s.mode is not None else -_joint_inputs(d, s)
         forces.append(value)
     for k, (inertia, gains) in enumerate(d.rotor_gains):
         spin = rec.scalar(f"Wa{k}", sp.Add(*[g * xdd[a] for a, g in gains.items()]))
@@ -120,21 +148,16 @@ def residual_derivation(derivation: Derivation) -> Derivation:
     Parameters
     ----------
     derivation : Derivation
-        From :func:`.derivation.derive` (its ``recursion`` and its output ``Re`` are used).
+        From :func:`.derivation.derive` (its ``recursion`` is used).
 
     Returns
     -------
     Derivation
         Inputs :class:`ResidualInputs`; the original assignments followed by the recursion's and the
-        residual's (``Re_k``, ``r_k``); outputs those of ``derivation`` and ``r``, one entry per
-        coordinate.
+        residual's (``r_k``); outputs those of ``derivation`` and ``r``, one entry per coordinate.
     """
-    if "Re" not in derivation.outputs:
-        raise ValueError("derivation.outputs lacks Re: the residual I xdd - Re needs it")
     inputs = make_residual_inputs(derivation)
     rec = _Recorder()
-    forces = inertial_forces(derivation, inputs.xdd, rec)
-    re = [rec.scalar(f"Re_{k}", e) for k, e in enumerate(derivation.outputs["Re"])]
-    residual = [rec.scalar(f"r_{k}", f - e) for k, (f, e) in enumerate(zip(forces, re))]
+    residual = [rec.scalar(f"r_{k}", e) for k, e in enumerate(residual_forces(derivation, inputs.xdd, rec))]
     return Derivation(derivation.structure, inputs, tuple(derivation.assignments) + tuple(rec.assignments),
                       dict(derivation.outputs, r=residual))

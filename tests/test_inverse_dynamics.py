@@ -76,4 +76,4 @@ def test_the_residual_never_reads_the_inertia_matrix(request):
     derivation = residual_derivation(derive(structure_of(spatial(request))))
     names = {s.name for s, _ in make_routine(derivation, "residual").statements}
     assert not [name for name in names if name.startswith(("F", "JF", "I_"))]
-    assert {"Ta2", "Qa1"} <= {name.rsplit("_", 1)[0] for name in names}
+    assert {"Ta2", "Qt1"} <= {name.rsplit("_", 1)[0] for name in names}
