@@ -213,7 +213,7 @@ def test_bad_derivations_are_rejected_naming_the_problem(case):
     clash = replace(derivation, assignments=derivation.assignments + ((r_0, jacobian.inputs.x[0]),))
     with pytest.raises(ValueError, match=r"intermediate names defined twice .*: r_0"):
         jacobian_derivation(clash)
-    with pytest.raises(ValueError, match=r"derivation.outputs lacks Re"):
+    with pytest.raises(ValueError, match=r"derivation.recursion is None"):
         jacobian_derivation(tips_only)
     with pytest.raises(ValueError, match=r"routine .linearise. needs the outputs drdx, drdxd the derivation lacks"):
         linearise_routine(tips_only)
