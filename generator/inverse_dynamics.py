@@ -4,19 +4,23 @@ A branch of the pipeline's "symbolic derivation" stage, for the linearisation (:
 comes a :class:`~.derivation.Derivation` of :func:`.derivation.derive` (its named matrices are read
 through ``derivation.recursion``); out comes a :class:`~.derivation.Derivation` over
 :class:`ResidualInputs` (the accelerations ``xdd`` join the inputs) whose output ``r`` is the
-inverse-dynamics residual, with I(x) xdd built without I.
+inverse-dynamics residual, built without I (docs/model.md, "Inverse dynamics").
 
 The Gibbs–Appell equations are sums over the links of traces with the *total* accelerations of the
 frames, T_ddot_i = T_ddot_v,i + Ta_i, Ta_i = sum_s dT_i/dx_s xdd_s; I(x) collects the xdd part and Re
-the rest. Carried through the recursion the way the recursive Newton–Euler form of inverse dynamics
-carries them (docs/model.md, "Inverse dynamics"), the xdd part costs O(n) 4x4 products instead of
-the O(ndof^2) entries of I times xdd (b(s) the first frame coordinate s moves):
-  forward   Ta_i = Ta_{i-1} E_{i-1} A_i + sum_{s: b(s) = i} xdd_s dT_i/dx_s            (Ta_0 = 0)
-  backward  Qa_i = B5_i Ta_i^T + sum_f deltadd_if (T_i N_if^T)^T + E_i A_{i+1} Qa_{i+1}
-  rows      (I xdd)_s = 2 Tr(dT_b/dx_s Qa_b),  b = b(s),
-            plus for mode f of link h  2 Tr(Ta_h (T_h N_hf^T)^T) + 2 Tr(T_h Ndd_hf T_h^T)
-            + 2 sum_k C4_hkf deltadd_hk, with Ndd_hf = sum_k deltadd_hk C1_hkf (stiffening's part included),
-            plus for each rotor  J G_s (G . xdd)  (its part J G G^T of I).
+the rest. Carried through Steps 3-5 the way the recursive Newton–Euler form of inverse dynamics
+carries them, r costs O(n) 4x4 products instead of the O(ndof^2) entries of I times xdd (b(s) the
+first frame coordinate s moves):
+  forward   Ta_i = Ta_{i-1} E_{i-1} A_i + sum_{s: b(s) = i} xdd_s dT_i/dx_s,  Tt_i = T_ddot_v,i + Ta_i
+  backward  Qt_i = B5_i Tt_i^T + 2 B4_i T_dot_i^T - 1/2 rbar_i g^T + sum_f deltadd_if (T_i N_if^T)^T
+                   (+ Bv_i T_i^T) + E_i A_{i+1} Qt_{i+1}
+  rows      r_s = 2 Tr(dT_b/dx_s Qt_b), b = b(s), plus for mode f of link h its own link's terms
+            2 Tr((Tt_h N_hf + 2 T_dot_h N_dot_hf + T_h Ndd_hf) T_h^T) + 2 sum_k C4_hkf deltadd_hk
+            - g^T T_h C6_hf + stiffness and damping, Ndd_hf = sum_k deltadd_hk C1_hkf (stiffening's
+            part and 1/2 int rho (dr/ddelta_f) r_ddot_v^T included); minus the joint inputs (torque,
+            friction, springs of elastic joints); plus for each rotor J G_s (G . xdd), its part
+            J G G^T of I, minus its part of Re.
+Gravity sits in Qt as -1/2 P g^T (g^T J P = Tr(J P g^T)), so that each row is a single trace.
 """
 from __future__ import annotations
 

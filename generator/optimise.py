@@ -22,6 +22,7 @@ ROUTINES = {
     "potential": (("x", "p"), ("V",)),
     "tips": (("x", "p"), ("tips",)),
     # from the residual derivation (.inverse_dynamics): r = I xdd - Re by the acceleration recursion
+    # (what .jacobian differentiates; evaluated by the tests, not compiled)
     "residual": (("x", "xd", "xdd", "tau", "p"), ("r",)),
     # from the Jacobian derivation (.jacobian): d(I xdd - Re)/dx and /dxd, row-major
     "linearise": (("x", "xd", "xdd", "tau", "p"), ("drdx", "drdxd")),
