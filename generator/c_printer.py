@@ -30,7 +30,10 @@ INPUT_ARRAYS = ("x", "xd", "xdd", "tau", "p")
 ARGUMENT_DECLARATIONS = {name: f"const double *restrict {name}" for name in INPUT_ARRAYS}
 OUTPUT_DECLARATIONS = {"dynamics": "double *restrict I, double *restrict Re",
                        "mass_matrix": "double *restrict I", "potential": "double *restrict V",
-                       "tips": "double *restrict tips",
+                       "tips": "double *restrict tips", "poses": "double *restrict poses",
+                       "frame_velocities": "double *restrict frame_velocities",
+                       "ee_jacobian": "double *restrict ee_jacobian",
+                       "tip_accelerations": "double *restrict tip_accelerations",
                        "linearise": "double *restrict drdx, double *restrict drdxd"}
 
 
@@ -170,7 +173,14 @@ def layout_comment(meta: dict, linearise: bool = False) -> str:
              f" * I       [{meta['ndof']}*{meta['ndof']}]: inertia matrix, row-major, symmetric",
              f" * Re      [{meta['ndof']}]: right-hand side of I xdd = Re",
              " * energy  [2]: kinetic, potential [J]",
-             f" * tips    [{meta['n_links']}*3]: base-frame x, y, z of each link's deformed tip [m]"]
+             f" * tips    [{meta['n_links']}*3]: base-frame x, y, z of each link's deformed tip [m]",
+             f" * poses   [{meta['n_links']}*16]: base-frame 4x4 pose of each link's tip frame (the last: the "
+             "end effector), row-major [m]",
+             f" * frame_velocities [{meta['n_links']}*6]: per tip frame, base frame: v [m/s], omega [rad/s]",
+             f" * ee_jacobian [6*{meta['ndof']}]: end effector's v (rows 0-2) and omega (rows 3-5), base frame, "
+             "per coordinate rate, row-major",
+             f" * tip_accelerations [{meta['n_links']}*9]: per tip: a (base frame), a - g (base frame), "
+             "a - g (tip frame) [m/s^2]"]
     if linearise:
         lines.append(f" * dxdd_dx, dxdd_dxd [{meta['ndof']}*{meta['ndof']}], dxdd_dtau [{meta['ndof']}*"
                      f"{meta['n_links']}]: Jacobians of xdd, row-major")

@@ -57,10 +57,12 @@ import sympy as sp
 from flexarm.parameter_table import ParameterTable, parameter_table
 from flexarm.structure import FAMILY_COMPONENTS, Structure, bending_pairs
 
+from .kinematics import frame_outputs
+
 
 @dataclass(frozen=True)
 class Inputs:
-    """The symbols the generated routines read: state, velocity, torque, parameters.
+    """The symbols the generated routines read: state, velocity, acceleration, torque, parameters.
 
     They are :class:`sympy.Dummy` symbols, equal only to themselves: an intermediate that happens to
     share a name (``p_3``) is another symbol, and the printers map inputs to array slots by identity.
@@ -70,6 +72,7 @@ class Inputs:
     xd: tuple[sp.Symbol, ...]
     tau: tuple[sp.Symbol, ...]
     p: tuple[sp.Symbol, ...]
+    xdd: tuple[sp.Symbol, ...]   # read by the tip accelerations only (.kinematics)
 
 
 @dataclass(frozen=True)
@@ -79,7 +82,8 @@ class Derivation:
     ``assignments`` define every intermediate symbol from inputs and earlier intermediates.
     ``outputs`` maps an output name to its list of expressions: ``"I"`` the lower triangle of the
     inertia matrix row by row (I[0,0], I[1,0], I[1,1], ...), ``"Re"``, ``"V"`` (one entry) and
-    ``"tips"`` (x, y, z of each link's deformed tip).
+    ``"tips"`` (x, y, z of each link's deformed tip), and the kinematics of :mod:`.kinematics`
+    (``"poses"``, ``"frame_velocities"``, ``"ee_jacobian"``, ``"tip_accelerations"``).
     """
 
     structure: Structure
@@ -498,7 +502,8 @@ def make_inputs(structure: Structure) -> Inputs:
     real = dict(real=True, cls=sp.Dummy)
     return Inputs(x=sp.symbols(f"x_0:{n}", **real), xd=sp.symbols(f"xd_0:{n}", **real),
                   tau=sp.symbols(f"tau_0:{structure.n_links}", **real),
-                  p=sp.symbols(f"p_0:{len(parameter_table(structure).entries)}", **real))
+                  p=sp.symbols(f"p_0:{len(parameter_table(structure).entries)}", **real),
+                  xdd=sp.symbols(f"xdd_0:{n}", **real))
 
 
 class _Derivator:
@@ -752,7 +757,7 @@ class _Derivator:
         self.backward()
         self.rotors()
         outputs = {"Re": self.right_hand_side(), "I": self.inertia(), "V": [self.potential()],
-                   "tips": self.tips()}
+                   "tips": self.tips(), **frame_outputs(self)}
         self.params.check_all_used()
         return Derivation(self.structure, self.inputs, tuple(self.rec.assignments), outputs, recursion=self)
 

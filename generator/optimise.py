@@ -2,7 +2,8 @@
 
 This is the pipeline's "expression optimisation" stage. In comes a :class:`~.derivation.Derivation`
 (named intermediates and outputs); out come :class:`Routine` values, one per generated C function
-(the dynamics I and Re together, the inertia matrix alone, the potential energy, the tip positions).
+(the dynamics I and Re together, the inertia matrix alone, the potential energy, the tip positions,
+the kinematics of :mod:`.kinematics`).
 For each routine only the intermediates its outputs need are kept, one common-subexpression pass runs
 over all of them and all its outputs together, and the statements are put in dependency order.
 Iteration follows list order everywhere (never a set), so the same derivation gives the same routine.
@@ -24,10 +25,16 @@ ROUTINES = {
     # from the residual derivation (.inverse_dynamics): r = I xdd - Re by the acceleration recursion
     # (what .jacobian differentiates; evaluated by the tests, not compiled)
     "residual": (("x", "xd", "xdd", "tau", "p"), ("r",)),
+    # the kinematics (.kinematics)
+    "poses": (("x", "p"), ("poses",)),
+    "frame_velocities": (("x", "xd", "p"), ("frame_velocities",)),
+    "ee_jacobian": (("x", "p"), ("ee_jacobian",)),
+    "tip_accelerations": (("x", "xd", "xdd", "p"), ("tip_accelerations",)),
     # from the Jacobian derivation (.jacobian): d(I xdd - Re)/dx and /dxd, row-major
     "linearise": (("x", "xd", "xdd", "tau", "p"), ("drdx", "drdxd")),
 }
-BASE_ROUTINES = ("dynamics", "mass_matrix", "potential", "tips")
+BASE_ROUTINES = ("dynamics", "mass_matrix", "potential", "tips", "poses", "frame_velocities", "ee_jacobian",
+                 "tip_accelerations")
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,8 @@
 
 This is the user-facing end of the "load" stage. In: the structure, the robot whose physical
 parameters are loaded, and the cffi ``(ffi, lib)`` of the built extension. Out: a :class:`Model` with
-``mass_matrix``, ``rhs``, ``accel``, ``inverse_dynamics``, ``energy``, ``tip_positions`` and batch
+``mass_matrix``, ``rhs``, ``accel``, ``inverse_dynamics``, ``energy``, ``tip_positions``, the
+kinematics (``frame_poses``, ``frame_velocities``, ``ee_jacobian``, ``tip_accelerations``) and batch
 evaluation, with shape checks and clear errors. The model (structure, parameters) is kept apart from the
 work buffers; :meth:`Model.with_parameters` gives a model with new physical parameters that shares the
 compiled code. SymPy is not imported here.
@@ -404,6 +405,48 @@ class Model:
         x = _as_vector(x, self.ndof, "x")
         out = np.empty((self.n_links, 3))
         self.c_symbol("tip_positions")(self._ptr(x), self._p_ptr, self._ptr(out))
+        return out
+
+    def frame_poses(self, x) -> np.ndarray:
+        """Base-frame 4x4 pose of each link's tip frame (the last: the end effector), deformation
+        included, shape (n_links, 4, 4) [m]; the rotation block is linear in the deflections, as in
+        the dynamics (docs/model.md, "Kinematics")."""
+        x = _as_vector(x, self.ndof, "x")
+        out = np.empty((self.n_links, 4, 4))
+        self.c_symbol("frame_poses")(self._ptr(x), self._p_ptr, self._ptr(out))
+        return out
+
+    def frame_velocities(self, x, xd) -> np.ndarray:
+        """Base-frame velocity of each tip frame: ``[:, 0]`` its origin's [m/s], ``[:, 1]`` its angular
+        velocity [rad/s], shape (n_links, 2, 3)."""
+        x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
+        out = np.empty((self.n_links, 2, 3))
+        self.c_symbol("frame_velocities")(self._ptr(x), self._ptr(xd), self._p_ptr, self._ptr(out))
+        return out
+
+    def ee_jacobian(self, x) -> np.ndarray:
+        """End-effector Jacobian, shape (6, ndof): ``(v, omega) = J xd`` in the base frame, rows v
+        [m per unit rate] then omega, columns every coordinate (joints, motor angles: zero, modes)."""
+        x = _as_vector(x, self.ndof, "x")
+        out = np.empty((6, self.ndof))
+        self.c_symbol("ee_jacobian")(self._ptr(x), self._p_ptr, self._ptr(out))
+        return out
+
+    def tip_accelerations(self, x, xd, tau=None, *, xdd=None) -> np.ndarray:
+        """What accelerometers at the tips of the links see, shape (n_links, 3, 3) [m/s^2]:
+        ``[:, 0]`` the acceleration a (base frame), ``[:, 1]`` the specific force a - g (base frame),
+        ``[:, 2]`` a - g in the tip frame (an accelerometer's reading).
+
+        Give ``tau`` (the accelerations are then :meth:`accel`'s) or the accelerations ``xdd``
+        (from a prescribed motion, a measurement, ...), not both.
+        """
+        x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
+        if (tau is None) == (xdd is None):
+            raise ValueError("tip_accelerations needs either tau or xdd (exactly one of them)")
+        xdd = self.accel(x, xd, tau) if xdd is None else _as_vector(xdd, self.ndof, "xdd")
+        out = np.empty((self.n_links, 3, 3))
+        self.c_symbol("tip_accelerations")(self._ptr(x), self._ptr(xd), self._ptr(xdd), self._p_ptr,
+                                           self._ptr(out))
         return out
 
     def __repr__(self) -> str:

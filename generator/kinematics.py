@@ -1,0 +1,87 @@
+"""Kinematics: the derivation's frames -> poses, velocities, end-effector Jacobian, accelerometers.
+
+A branch of the pipeline's "symbolic derivation" stage. In: a derivator that has carried out Steps 1-3
+of :mod:`.derivation` (the tip frames T_hat_i in frame 1, their rates T_hat_dot_i, the velocity parts of
+their accelerations T_hat_ddot_v,i, the partial derivatives dT_b/dx_s, the base transform A_1 and the
+frame-1 gravity g1). Out: the outputs below, built only from those named intermediates (nothing is
+expanded). Frame-1 quantities become base-frame ones by the left factor A_1 (docs/model.md, "Frame 1").
+
+  poses              [n*16]   W_i = A_1 T_hat_i, row-major 4x4 of each tip frame (the last: the end
+                              effector), the deformation included
+  frame_velocities   [n*6]    per tip frame, base frame: v_i (origin), omega_i
+  ee_jacobian        [6*ndof] row-major, rows v (3) and omega (3) of the end effector, base frame,
+                              columns every coordinate (a motor angle's column is zero)
+  tip_accelerations  [n*9]    per tip, base frame: a_i, the specific force f_i = a_i - g, and f_i in
+                              the tip frame, R_i^T f_i (what an accelerometer there reads)
+
+The tip frame's rotation block R = R_T (I + [theta]x) is linear in the deflections, as in the
+dynamics, so R^T R = I + O(theta^2). Angular velocities are the skew part of R_dot R^T,
+omega = vee((R_dot R^T - R R_dot^T)/2): exact for a rigid arm, and for the Jacobian the same map of
+dR/dx_s, so that the Jacobian is the derivative of the pose it is checked against.
+The accelerations are a = A_1 (T_hat_ddot_v,i + sum_s dT_hat_i/dx_s xdd_s) e_4 with xdd an input:
+the caller passes the accelerations it has (from accel, a prescribed motion or a measurement), and
+dT_hat_i/dx_s = dT_i/dx_s E_i, plus T_i M_if for the modes f of link i itself.
+"""
+from __future__ import annotations
+
+import sympy as sp
+
+
+def _vee_skew(rate: sp.Matrix, rotation: sp.Matrix) -> sp.Matrix:
+    """vee of the skew part of ``rate rotation^T`` (3x3 blocks): the angular velocity whose
+    rotation rate is ``rate``."""
+    w = rate[:3, :3] * rotation[:3, :3].T
+    return sp.Matrix([w[2, 1] - w[1, 2], w[0, 2] - w[2, 0], w[1, 0] - w[0, 1]]) / 2
+
+
+def _tip_partials(d, i: int) -> dict:
+    """{coordinate index s: dT_hat_i/dx_s} (4x4, unrecorded products) of tip frame i."""
+    partials = {s: d.dT[i][s] * d.E[i] for s in sorted(d.dT[i])}
+    for s in (c for c in d.coords if c.link == i and c.mode is not None):
+        partials[s.index] = d.T[i] * d.M[i][s.mode]
+    return partials
+
+
+def _tip_columns(d) -> dict:
+    """{i: {s: recorded column 3 (rows 0-2) of dT_hat_i/dx_s}}: the tip's velocity per unit rate."""
+    return {i: {s: d.rec.matrix(f"Jt{i}_{s}", m[:3, 3]) for s, m in sorted(_tip_partials(d, i).items())}
+            for i in range(1, d.n + 1)}
+
+
+def poses(d) -> list:
+    return [e for i in range(1, d.n + 1) for e in d.base * d.T_hat[i]]
+
+
+def frame_velocities(d) -> list:
+    rotation, out = d.base[:3, :3], []
+    for i in range(1, d.n + 1):
+        out += list(rotation * d.Thd[i][:3, 3]) + list(rotation * _vee_skew(d.Thd[i], d.T_hat[i]))
+    return out
+
+
+def ee_jacobian(d, columns: dict) -> list:
+    """Rows v_x, v_y, v_z, omega_x, omega_y, omega_z; one column per coordinate."""
+    n, rotation, ndof = d.n, d.base[:3, :3], d.structure.ndof
+    jacobian = sp.zeros(6, ndof)
+    for s, m in _tip_partials(d, n).items():
+        jacobian[:3, s] = rotation * columns[n][s]
+        jacobian[3:, s] = rotation * _vee_skew(m, d.T_hat[n])
+    return list(jacobian)
+
+
+def tip_accelerations(d, columns: dict) -> list:
+    """Per tip a (base), a - g (base), R^T (a - g) (tip frame; R^T (a1 - g1) in frame 1)."""
+    rotation, xdd, out = d.base[:3, :3], d.inputs.xdd, []
+    for i in range(1, d.n + 1):
+        frame1 = d.rec.matrix(f"Acc{i}", d.Thddv[i][:3, 3] + sum(
+            (column * xdd[s] for s, column in columns[i].items()), sp.zeros(3, 1)))
+        specific = frame1 - d.gravity[:3, 0]
+        out += list(rotation * frame1) + list(rotation * specific) + list(d.T_hat[i][:3, :3].T * specific)
+    return out
+
+
+def frame_outputs(d) -> dict:
+    """The four outputs of the module docstring, after Steps 1-3 of the derivator ``d``."""
+    columns = _tip_columns(d)
+    return {"poses": poses(d), "frame_velocities": frame_velocities(d),
+            "ee_jacobian": ee_jacobian(d, columns), "tip_accelerations": tip_accelerations(d, columns)}
