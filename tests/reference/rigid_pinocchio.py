@@ -11,7 +11,8 @@ RotZ(theta0_i)``, which is ``H_{i-1} A_i(q_i = 0)`` (no translation for i = 1, w
 base). Link i is a rod on x_i from 0 to l_i: mass ``rho l``, centre at ``l/2``, inertia about the
 centre ``diag(0, rho l^3/12, rho l^3/12) + l diag(J)``, the line of mass's and its sections' rotary
 inertia J per length. The tip load of link i (the next motor, or the payload) is a body at
-``(l_i, 0, 0)`` of frame i with its mass M and its inertia ``diag(J_tip)`` about its centre. With
+``(l_i, 0, 0)`` of frame i with its mass M and its inertia ``diag(J_tip)`` about its centre; the
+frame there is the tip frame (:func:`add_tip_frames`). With
 ``robot.rotary_inertia = "paper"`` (docs/model.md, "Rotary inertia") the rigid arm has no rotary
 inertia: J and J_tip are left out.
 """
@@ -104,6 +105,26 @@ def pinocchio_model(robot):
         model.appendBodyToJoint(parent, tip_inertia(link, rotary), pin.SE3.Identity())
     model.gravity.linear = np.asarray(robot.gravity, dtype=float)
     return model
+
+
+def add_tip_frames(model, robot):
+    """Add a frame at the tip ``(l_i, 0, 0)`` of every link, in its joint frame (the tip frames of
+    docs/model.md in the rigid limit; the last is the end effector).
+
+    Parameters
+    ----------
+    model : pin.Model
+        From :func:`pinocchio_model` of ``robot`` (joint i + 1 moves link i).
+    robot : flexarm.Robot
+
+    Returns
+    -------
+    list of int
+        The frame ids, link by link.
+    """
+    tips = [pin.SE3(np.eye(3), np.array([link.length, 0.0, 0.0])) for link in robot.links]
+    return [model.addFrame(pin.Frame(f"tip{i + 1}", i + 1, 0, tip, pin.FrameType.OP_FRAME))
+            for i, tip in enumerate(tips)]
 
 
 def mass_matrix(model, q):
