@@ -84,16 +84,16 @@ def planar_2link_stiffened():
     return replace(planar_2link(), geometric_stiffening=True)
 
 
-ROBOTS = {"planar_2link": (planar_2link, {"gz", "C3r_2_z"}), "spatial_1link": (spatial_1link, set()),
+ROBOTS = {"planar_2link": (planar_2link, {"C3r_2_z"}), "spatial_1link": (spatial_1link, set()),
           "spatial_3link": (spatial_3link, set()), "rigid_2link": (rigid_2link, set()),
           "planar_offset_2link": (planar_offset_2link, {"C3r_2_z"}),
-          "torsion_axial_1link": (torsion_axial_1link, {"gz"}),
+          "torsion_axial_1link": (torsion_axial_1link, set()),
           "spatial_3link_paper": (spatial_3link_paper, set()),
           "spatial_3link_stiffened": (spatial_3link_stiffened, set()),
-          "planar_2link_stiffened": (planar_2link_stiffened, {"gz", "C3r_2_z"})}
-"""name: (robot, the entries its equations cannot contain beyond link 1's: g_z of an arm whose masses
-move in the x-y plane at a constant height, and the second moment along z, S_z, of a link of a planar
-arm, whose sections all turn about z only)."""
+          "planar_2link_stiffened": (planar_2link_stiffened, {"C3r_2_z"})}
+"""name: (robot, the entries its equations cannot contain beyond link 1's: the second moment along z,
+S_z, of a link of a planar arm, whose sections all turn about z only; g_z of an arm whose masses move
+in the x-y plane at a constant height is read by the accelerometers' specific force a - g)."""
 
 
 def rotary_position(entry, structure):
@@ -114,15 +114,13 @@ def unread_by_structure(structure) -> set:
     or row 3 of C2; row 0 of C2 of y and axial modes only; C1 between modes of one displacement
     component or both in the x-y plane; likewise the rotary parts C1r, C2r, C3r only where they sit
     in the x-y block, or for C1r on the diagonal: :func:`rotary_position`) and link 1's mass C5_1_3
-    only through the height of the offset d1 in the potential. The tip rotation of the last link
-    turns no further link.
+    only through the height of the offset d1 in the potential. (The tip rotation of the last link,
+    which turns no further link, is read by the end effector's pose.)
     """
     unread = set()
     for entry in parameter_table(structure).entries:
         kind, link = entry.kind.name, entry.link
         components = [structure.links[link - 1].modes[m].component for m in entry.modes] if link else []
-        if link == structure.n_links and kind == "tiprot_{i}_{k}":
-            unread.add(entry.name)
         if link != 1:
             continue
         if (kind in ("C3_{i}_03", "C3_{i}_33", "C2_{i}_{k}_3")
