@@ -1,4 +1,5 @@
-"""Kinematics: the derivation's frames -> poses, velocities, end-effector Jacobian, accelerometers.
+"""Kinematics: the derivation's frames -> poses, velocities, end-effector Jacobian, accelerometers
+(docs/model.md, "Kinematics outputs").
 
 A branch of the pipeline's "symbolic derivation" stage. In: a derivator that has carried out Steps 1-3
 of :mod:`.derivation` (the tip frames T_hat_i in frame 1, their rates T_hat_dot_i, the velocity parts of

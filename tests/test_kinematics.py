@@ -1,5 +1,5 @@
-"""The generated kinematics (generator/kinematics.py, docs/model.md "Kinematics") against references it
-did not produce.
+"""The generated kinematics (generator/kinematics.py, docs/model.md "Kinematics outputs") against
+references it did not produce.
 
 1. Finite differences: the end-effector Jacobian, joints and modes, equals central differences of the
    end-effector pose (1e-8), with and without geometric stiffening; each tip frame's velocity equals

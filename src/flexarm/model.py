@@ -410,7 +410,7 @@ class Model:
     def frame_poses(self, x) -> np.ndarray:
         """Base-frame 4x4 pose of each link's tip frame (the last: the end effector), deformation
         included, shape (n_links, 4, 4) [m]; the rotation block is linear in the deflections, as in
-        the dynamics (docs/model.md, "Kinematics")."""
+        the dynamics (docs/model.md, "Kinematics outputs")."""
         x = _as_vector(x, self.ndof, "x")
         out = np.empty((self.n_links, 4, 4))
         self.c_symbol("frame_poses")(self._ptr(x), self._p_ptr, self._ptr(out))
