@@ -12,8 +12,9 @@ CSV and NPZ), one per sample:
                   frame) and tip<i>_fx_local, ... (a - g in the tip frame: an accelerometer) [m/s^2]
 
 The accelerations are those of the sampled state under the sampled torques, ``model.accel(x, xd,
-tau)`` (for a prescribed joint its column of tau is the torque the motion needed, which gives the
-prescribed acceleration back). The tip frame of the last link is the end effector.
+tau)``; for a prescribed joint its column of tau is the torque the motion needed, which gives the
+prescribed acceleration back unless the joint's torque limit clips it. The tip frame of the last link
+is the end effector.
 """
 from __future__ import annotations
 
