@@ -23,6 +23,7 @@ from flexarm.arms import default_arm
 from flexarm.kinematics import with_kinematics
 from reference import random_state, relative_error
 from reference.rigid_pinocchio import add_tip_frames, pinocchio_model
+from test_elastic_joints import elastic
 
 pytestmark = pytest.mark.compiles
 
@@ -46,17 +47,18 @@ def twist_of_rate(rate, pose):
     return np.concatenate([rate[:3, 3], vee_skew(rate[:3, :3] @ pose[:3, :3].T)])
 
 
-@pytest.fixture(params=["flexible_2link", "flexible_2link_stiffened"])
+@pytest.fixture(params=["flexible_2link", "flexible_2link_stiffened", "flexible_2link_elastic"])
 def flexible_robot(request):
-    """The spatial two-link sample (every family on link 1), and the same with geometric stiffening."""
+    """The spatial two-link sample (every family on link 1), the same with geometric stiffening, and
+    with elastic joints (motor angles, which move no frame)."""
     robot = request.getfixturevalue("flexible_2link")
     if request.param.endswith("stiffened"):
-        robot = replace(robot, geometric_stiffening=True, name=f"{robot.name}_stiffened")
-    return robot
+        return replace(robot, geometric_stiffening=True, name=f"{robot.name}_stiffened")
+    return elastic(robot) if request.param.endswith("elastic") else robot
 
 
 def test_jacobian_equals_finite_differences_of_the_pose(flexible_robot, built_model, rng):
-    """Every column, joint or mode, at deflections of 5 % of the link length."""
+    """Every column, joint, motor angle (zero) or mode, at deflections of 5 % of the link length."""
     model = built_model(flexible_robot)
     for _ in range(STATES):
         x, _ = random_state(flexible_robot, rng, deflection=0.025)
@@ -69,6 +71,7 @@ def test_jacobian_equals_finite_differences_of_the_pose(flexible_robot, built_mo
             expected[:, s] = twist_of_rate(rate, pose)
         jacobian = model.ee_jacobian(x)
         assert np.abs(jacobian - expected).max() <= 1e-8 * np.abs(expected).max()
+        assert not jacobian[:, [m for m in model.motor_indices if m >= 0]].any()
 
 
 def test_frame_velocities_are_the_rates_of_the_poses(flexible_robot, built_model, rng):
