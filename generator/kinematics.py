@@ -50,10 +50,12 @@ def _tip_columns(d) -> dict:
 
 
 def poses(d) -> list:
+    """W_i = A_1 T_hat_i of every tip frame, row-major."""
     return [e for i in range(1, d.n + 1) for e in d.base * d.T_hat[i]]
 
 
 def frame_velocities(d) -> list:
+    """Per tip frame: A_1's rotation times the frame-1 velocity of its origin and its angular velocity."""
     rotation, out = d.base[:3, :3], []
     for i in range(1, d.n + 1):
         out += list(rotation * d.Thd[i][:3, 3]) + list(rotation * _vee_skew(d.Thd[i], d.T_hat[i]))
