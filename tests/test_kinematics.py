@@ -19,6 +19,8 @@ import pinocchio as pin
 import pytest
 
 import flexarm
+from conftest import BUILD_DIR
+from flexarm import sim_cli
 from flexarm.arms import default_arm
 from flexarm.kinematics import with_kinematics
 from reference import random_state, relative_error
@@ -223,3 +225,16 @@ def test_bad_columns_are_named(trajectory):
         with_kinematics(result, model, ("jerk",))
     with pytest.raises(KeyError, match="no extra column"):
         result.column("frame1_x")
+
+
+def test_sim_arm_writes_the_kinematic_columns(tmp_path, capsys):
+    argv = ["run", "--links", "1", "--modes", "1", "--peaks", "0.1", "--switch", "0.01,0.02", "--t-final", "0.03",
+            "--kinematics", "pose, acceleration",
+            "--out", str(tmp_path), "--build-dir", str(BUILD_DIR)]
+    assert sim_cli.main(argv) == 0
+    header = (tmp_path / "result.csv").read_text().splitlines()[1].split(",")
+    assert header[-1] == "tip1_fz_local [m/s^2]" and "frame1_R22 [1]" in header and "frame1_vx [m/s]" not in header
+    assert "tip1_ax" in flexarm.SimulationResult.load_npz(tmp_path / "result.npz").extra_columns[12]
+    with pytest.raises(SystemExit):
+        sim_cli.main(["run", "--kinematics", "pose,jerk"])
+    assert "--kinematics: unknown outputs jerk; choose from pose, velocity, acceleration" in capsys.readouterr().err

@@ -34,6 +34,7 @@ from .compile import CompilerError
 from .plots import MatplotlibMissing, require_matplotlib, save_figures
 from .robot import ROTARY_INERTIA, load_robot
 from .integration import METHODS, SimulationError
+from .kinematics import KINEMATIC_OUTPUTS, with_kinematics
 from .simulate import simulate
 from .torques import INTERPOLATIONS, TorqueTable, bang_bang
 
@@ -121,6 +122,10 @@ def _parser():
                         help="the animation's file, .gif or .mp4 (MP4 needs ffmpeg); implies --animate")
     parser.add_argument("--exaggeration", type=float,
                         help="factor on the deflections in the animation (default: automatic, stated)")
+    parser.add_argument("--kinematics", metavar="OUTPUTS",
+                        help="run, move, paper: comma-separated extra columns of result.csv and result.npz "
+                             "among pose, velocity, acceleration (every tip frame's pose and velocity, the "
+                             "tip accelerometers; README 'Kinematics and accelerometers')")
     parser.add_argument("--out", type=Path, help="output directory (default out/sim, or out/paper)")
     parser.add_argument("--build-dir", type=Path, default=Path("build"),
                         help="where models are built and cached (default ./build)")
@@ -165,7 +170,10 @@ def _conflicts(args, paper):
         return ("modes: the linear analysis takes the joint angles (--from) and no torque, move or "
                 "animation options")
     if args.command == "modes":
-        return None
+        return "modes: --kinematics applies to run, move and paper" if args.kinematics is not None else None
+    unknown = [name for name in _kinematic_outputs(args) if name not in KINEMATIC_OUTPUTS]
+    if unknown:
+        return f"--kinematics: unknown outputs {', '.join(unknown)}; choose from {', '.join(KINEMATIC_OUTPUTS)}"
     if not move and any(getattr(args, name) is not None for name in _MOVE_OPTIONS):
         return ("--to, --from, --duration, --kp, --kd, --feedforward, --pd-on, --tau-max and --band "
                 "apply only to 'sim-arm move'")
@@ -377,9 +385,16 @@ def _rates(args, figures):
     return rate, step
 
 
+def _kinematic_outputs(args) -> list[str]:
+    """The names of --kinematics (none when it is not given)."""
+    return [] if args.kinematics is None else [name.strip() for name in args.kinematics.split(",")]
+
+
 def _write(result, directory, figures, args, model, dense, notes=None):
     """Save `result` as NPZ and CSV, and if `figures` the figures of `dense` (its samples `result`
     marked) in the formats of --format, and the animation if asked for, into `directory`; the paths."""
+    if args.kinematics is not None:
+        result = with_kinematics(result, model, _kinematic_outputs(args))
     directory.mkdir(parents=True, exist_ok=True)
     result.save_npz(directory / "result.npz")
     result.save_csv(directory / "result.csv")
