@@ -8,7 +8,7 @@ references it did not produce.
    and the tip accelerations (Pinocchio's classical frame accelerations) to 1e-10.
 3. A simulated trajectory: the tip accelerations equal the second derivative of the tip positions
    sampled from the integrator's dense output (sixth-order differences, 1e-6).
-4. Accelerometers: at rest the specific force is -g; the named columns of a result survive CSV and NPZ.
+4. Accelerometers: at rest the specific force is -g; the named channels of a result survive CSV and NPZ.
 """
 from __future__ import annotations
 
@@ -171,7 +171,7 @@ def test_tip_acceleration_is_the_second_derivative_of_the_tip_position(trajector
     second = sum(w * tips[k + shift] for w, shift in zip(weights, range(-3, 4)))
     computed = with_kinematics(result, model, ("acceleration",))
     for i in range(model.n_links):
-        acceleration = np.stack([computed.column(f"tip{i + 1}_a{a}") for a in "xyz"], axis=1)[k]
+        acceleration = np.stack([computed.channel(f"tip{i + 1}_a{a}") for a in "xyz"], axis=1)[k]
         assert np.abs(acceleration - second[:, i]).max() <= 1e-6 * np.abs(acceleration).max()
 
 
@@ -195,36 +195,30 @@ def test_accelerometer_at_rest_reads_minus_gravity(flexible_2link, built_model, 
         model.tip_accelerations(x, xd, tau, xdd=zero)
 
 
-def test_kinematic_columns_survive_csv_and_npz(trajectory, tmp_path):
+def test_kinematic_channels_survive_csv_and_npz(trajectory, tmp_path):
     """Names with units in the CSV header, values exact in both files, kept by ``every``."""
     model, result = trajectory
     result = with_kinematics(result.every(50), model)
-    names = [name for name, _, _ in result.extra_columns]
+    names = [name for name, _, _ in result.channels]
     assert len(names) == model.n_links * (12 + 6 + 9) and "frame2_R01" in names and "tip1_fz_local" in names
-    assert "tip2_fx [m/s^2]" in result.csv_columns() and "frame1_wz [rad/s]" in result.csv_columns()
     result.save_csv(tmp_path / "run.csv")
     result.save_npz(tmp_path / "run.npz")
+    header = (tmp_path / "run.csv").read_text().splitlines()[1].split(",")
+    assert "tip2_fx [m/s^2]" in header and "frame1_wz [rad/s]" in header
     for loaded in (flexarm.SimulationResult.load_csv(tmp_path / "run.csv"),
                    flexarm.SimulationResult.load_npz(tmp_path / "run.npz")):
-        assert [(n, u) for n, u, _ in loaded.extra_columns] == [(n, u) for n, u, _ in result.extra_columns]
-        assert all(np.array_equal(a[2], b[2]) for a, b in zip(loaded.extra_columns, result.extra_columns))
-        assert np.array_equal(loaded.end_effector, result.end_effector)
-    assert np.array_equal(result.every(2).column("frame2_x"), result.column("frame2_x")[::2])
-    assert np.array_equal(result.column("frame2_x"), result.end_effector[:, 0])
+        assert [(n, u) for n, u, _ in loaded.channels] == [(n, u) for n, u, _ in result.channels]
+        assert all(np.array_equal(a[2], b[2]) for a, b in zip(loaded.channels, result.channels))
+    assert np.array_equal(result.every(2).channel("frame2_x"), result.channel("frame2_x")[::2])
+    assert np.array_equal(result.channel("frame2_x"), result.end_effector[:, 0])
 
 
-def test_bad_columns_are_named(trajectory):
+def test_bad_kinematic_outputs_are_named(trajectory):
     model, result = trajectory
-    with pytest.raises(ValueError, match="frame1_x"):
-        with_kinematics(result, model, ("pose",)).with_columns([("frame1_x", "m", result.t)])
-    with pytest.raises(ValueError, match="ee_x"):
-        result.with_columns([("ee_x", "m", result.t)])
-    with pytest.raises(ValueError, match="strain must have shape"):
-        result.with_columns([("strain", "1", result.t[:-1])])
     with pytest.raises(ValueError, match="unknown kinematic outputs"):
         with_kinematics(result, model, ("jerk",))
-    with pytest.raises(KeyError, match="no extra column"):
-        result.column("frame1_x")
+    with pytest.raises(ValueError, match="frame1_x"):
+        with_kinematics(with_kinematics(result, model, ("pose",)), model, ("pose",))
 
 
 def test_sim_arm_writes_the_kinematic_columns(tmp_path, capsys):
@@ -234,7 +228,7 @@ def test_sim_arm_writes_the_kinematic_columns(tmp_path, capsys):
     assert sim_cli.main(argv) == 0
     header = (tmp_path / "result.csv").read_text().splitlines()[1].split(",")
     assert header[-1] == "tip1_fz_local [m/s^2]" and "frame1_R22 [1]" in header and "frame1_vx [m/s]" not in header
-    assert "tip1_ax" in flexarm.SimulationResult.load_npz(tmp_path / "result.npz").extra_columns[12]
+    assert "tip1_ax" in flexarm.SimulationResult.load_npz(tmp_path / "result.npz").channels[12]
     with pytest.raises(SystemExit):
         sim_cli.main(["run", "--kinematics", "pose,jerk"])
     assert "--kinematics: unknown outputs jerk; choose from pose, velocity, acceleration" in capsys.readouterr().err

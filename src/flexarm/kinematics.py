@@ -2,8 +2,9 @@
 
 Post-processing after the "integrate" stage. In: a :class:`~flexarm.results.SimulationResult` and
 the model that produced it (its generated kinematics: :meth:`flexarm.Model.frame_poses`,
-``frame_velocities``, ``tip_accelerations``). Out: the result with named extra columns (units in
-CSV and NPZ), one per sample:
+``frame_velocities``, ``tip_accelerations``). Out: the result with named channels
+(:meth:`~flexarm.results.SimulationResult.with_channels`: columns with units in CSV and NPZ), one
+value per sample:
 
   "pose"          frame<i>_x, _y, _z [m] (origin of the tip frame of link i, base frame) and
                   frame<i>_R<r><c> [1] (its rotation block, row r, column c)
@@ -57,7 +58,7 @@ _COLUMNS = {"pose": _pose_columns, "velocity": _velocity_columns, "acceleration"
 
 
 def with_kinematics(result, model, outputs=KINEMATIC_OUTPUTS):
-    """``result`` with the extra columns of ``outputs`` (a subset of :data:`KINEMATIC_OUTPUTS`).
+    """``result`` with the channels of ``outputs`` (a subset of :data:`KINEMATIC_OUTPUTS`).
 
     Parameters
     ----------
@@ -72,4 +73,5 @@ def with_kinematics(result, model, outputs=KINEMATIC_OUTPUTS):
         raise ValueError(f"outputs: unknown kinematic outputs {unknown}; choose from {KINEMATIC_OUTPUTS}")
     if tuple(result.coordinates) != tuple(model.coordinates):
         raise ValueError(f"the result's coordinates {result.coordinates} are not the model's {model.coordinates}")
-    return result.with_columns(c for output in outputs for c in _COLUMNS[output](model, result))
+    return result.with_channels({name: (unit, values) for output in outputs
+                                 for name, unit, values in _COLUMNS[output](model, result)})
