@@ -32,8 +32,11 @@ Steps (the paper's Section "Algorithm for forming dynamic model"):
 Step 7 is the paper's expressions (I) and (II) with the sums of eqs. 59-61 carried by F_b.
 Geometric stiffening (docs/model.md, "Geometric stiffening"): a point of link i is at
 r = eta_hat + sum_j delta_j r_j + u(eta) e_x, u = -1/2 sum_kj delta_k delta_j G_kj(eta) exactly, so
-r is quadratic in delta: E_i gains u(l) e_x, dE_i/ddelta_f = M_if + du(l)/ddelta_f e_x (replacing
-M_if in the Jacobians), T_hat_ddot_v,i gains T_i E_ddot_v,i with E_ddot_v,i = u_ddot_v(l) e_x, and
+r is quadratic in delta, and the tip frame turns by the rotation to second order, 1 + Theta + 1/2
+Theta^2 (Theta the linearised tip rotation, the 3x3 block of sum_j delta_j M_ij; 1 + Theta would
+lengthen the next link by 1/2 |theta|^2 of its length): E_i gains u(l) e_x + 1/2 Theta^2,
+dE_i/ddelta_f = M_if + du(l)/ddelta_f e_x + 1/2 (Theta_f Theta + Theta Theta_f) (replacing M_if in the
+Jacobians), T_hat_ddot_v,i gains T_i E_ddot_v,i with E_ddot_v,i = u_ddot_v(l) e_x + Theta_dot^2, and
 B5, N_f, N_dot_f, the own-link C1_kf and rbar gain the integrals of rho G (``_Shortening``), plus
 Bv = 1/2 int rho r r_ddot_v^T in Q_j and 1/2 int rho (dr/ddelta_f) r_ddot_v^T in the row of delta_f.
 Drives (docs/model.md, "Drives"): the rotors add their terms to I and Re from T_i, T_dot_i,
@@ -175,6 +178,11 @@ def _column0(v: sp.Matrix) -> sp.Matrix:
     return sp.Matrix(4, 4, lambda r, c: v[r] if c == 0 else 0)
 
 
+def _rotation_block(m: sp.Matrix) -> sp.Matrix:
+    """The 4x4 with m's 3x3 rotation block and zeros elsewhere."""
+    return sp.Matrix(4, 4, lambda r, c: m[r, c] if r < 3 and c < 3 else 0)
+
+
 def _row0(v: sp.Matrix) -> sp.Matrix:
     """The 4x4 ``e_x v^T``."""
     return _column0(v).T
@@ -313,6 +321,7 @@ class _Link:
         self.delta_dot = inputs.xd[first: first + len(link.modes)]
         self.params = params
         self.stiffening = stiffening and bool(bending_pairs(link))
+        self.second_order_tip = stiffening and any(m.rotation_component >= 0 for m in link.modes)
         self.shortening = None   # the _Shortening, made in link_matrices (needs the recorder)
 
     def param(self, pattern: str, *modes: int) -> sp.Symbol:
@@ -352,20 +361,31 @@ class _Link:
         return m
 
     def link_matrices(self, rec: _Recorder):
-        """E_i (eq. 6), E_dot_i, the partial derivatives dE_i/ddelta_f (M_if, eq. 8, plus the tip's
-        shortening with stiffening) and the velocity part of E_ddot_i (zero without stiffening)."""
+        """E_i (eq. 6), E_dot_i, the partial derivatives dE_i/ddelta_f (M_if, eq. 8; with stiffening
+        plus the tip's shortening and the second-order rotation's ½ (Theta_f Theta + Theta Theta_f))
+        and the velocity part of E_ddot_i (zero without stiffening)."""
         h = sp.eye(4)
         h[0, 3] = self.param("l{i}")
         modes = [self.mode_matrix(f) for f in range(len(self.link.modes))]
         e = h + sum((dj * m for dj, m in zip(self.delta, modes)), sp.zeros(4, 4))
         e_ddot = sp.zeros(4, 4)
+        partials = list(modes)
+        if self.second_order_tip:
+            turn, rate = (rec.matrix(f"{name}{self.i}", _rotation_block(
+                sum((a * m for a, m in zip(amplitudes, modes)), sp.zeros(4, 4))))
+                for name, amplitudes in (("Rt", self.delta), ("Rtd", self.delta_dot)))
+            e += rec.matrix(f"Rq{self.i}", turn * turn / 2)
+            partials = [p + (_rotation_block(m) * turn + turn * _rotation_block(m)) / 2
+                        for p, m in zip(partials, modes)]
+            e_ddot += rate * rate
         if self.stiffening:
             self.shortening = sh = _Shortening(self, rec)
             e += sh.tip(sh.kappa) * E03
-            modes = [m + sh.tip(sh.partials(f)) * E03 for f, m in enumerate(modes)]
-            e_ddot = rec.matrix(f"Eddv{self.i}", sh.tip(sh.kappa_ddot) * E03)
-        e_dot = sum((dj * m for dj, m in zip(self.delta_dot, modes)), sp.zeros(4, 4))
-        return rec.matrix(f"E{self.i}", e), rec.matrix(f"Ed{self.i}", e_dot), modes, e_ddot
+            partials = [p + sh.tip(sh.partials(f)) * E03 for f, p in enumerate(partials)]
+            e_ddot += sh.tip(sh.kappa_ddot) * E03
+        e_ddot = rec.matrix(f"Eddv{self.i}", e_ddot)
+        e_dot = sum((dj * m for dj, m in zip(self.delta_dot, partials)), sp.zeros(4, 4))
+        return rec.matrix(f"E{self.i}", e), rec.matrix(f"Ed{self.i}", e_dot), partials, e_ddot
 
     def c1_full(self, k: int, f: int) -> sp.Matrix:
         """``1/2 int rho (dr/ddelta_k)(dr/ddelta_f)^T`` (+ tip, + rotary part): C1_ikf, plus with

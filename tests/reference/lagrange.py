@@ -42,7 +42,8 @@ at complex ones (complex-step derivatives).
 Geometric stiffening (``robot.geometric_stiffening``; docs/model.md, "Geometric stiffening"): a
 point of link i is at ``r = eta_hat + sum_j delta_j r_j + u(eta) e_x`` with the shortening
 ``u = -1/2 sum_kj delta_k delta_j G_kj(eta)``, ``G_kj(eta) = ∫_0^eta W'_k W'_j`` over the bending
-modes of one plane (W' the centreline slope), and the tip frame is displaced by u(l) along x. This
+modes of one plane (W' the centreline slope), and the tip frame is displaced by u(l) along x and
+turned by the rotation to second order, ``1 + Theta + ½ Theta²`` (:func:`link_transform`). This
 module writes r over the basis {1, eta, phi_a, G_kj} with polynomial coefficients, computes the basis'
 Gram integrals ``½ ∫ rho f f' + ½ M f(l) f'(l)`` itself (:func:`shortening_basis`: G by its own nested
 Gauss-Legendre sums, every integral by its own quadrature) and takes the kinetic energy
@@ -432,9 +433,16 @@ def joint_transform(variables, joint, a):
     return (twist @ lift) @ turn
 
 
-def link_transform(variables, length, modes, delta, tip_shortening=None):
-    """``E_i = H_i + sum_j delta_ij M_ij`` (eqs. 6-8), displaced by ``tip_shortening`` (u(l), a
-    polynomial) along x with geometric stiffening.
+def link_transform(variables, length, modes, delta, tip_shortening=None, second_order=False):
+    """``E_i = H_i + sum_j delta_ij M_ij`` (eqs. 6-8); with geometric stiffening displaced by
+    ``tip_shortening`` (u(l), a polynomial) along x and turned to second order (``second_order``).
+
+    The tip frame turns by the rotation vector ``theta = sum_j delta_ij theta_ij(l)``, whose rotation
+    matrix is ``exp([theta]x) = 1 + Theta + ½ Theta² + ...``, ``Theta = [theta]x``. The paper keeps
+    ``1 + Theta``, which stretches every vector of the frame by ``½ |theta|²`` of its length (to
+    second order): an outboard link would lengthen as the tip turns, by as much as the shortening
+    shortens. With ``second_order`` the rotation block is ``1 + Theta + ½ Theta²``, orthonormal to
+    second order.
 
     Parameters
     ----------
@@ -442,6 +450,8 @@ def link_transform(variables, length, modes, delta, tip_shortening=None):
     length : float
     modes : sequence of flexarm.modes.Mode, length m
     delta : sequence of PolyElement, length m
+    tip_shortening : PolyElement, optional
+    second_order : bool
 
     Returns
     -------
@@ -450,10 +460,15 @@ def link_transform(variables, length, modes, delta, tip_shortening=None):
     H = np.eye(4)
     H[0, 3] = length
     E = H * variables.ring.one
+    turn = np.full((3, 3), variables.ring.zero, dtype=object)
     for mode, d in zip(modes, delta):
-        E = E + mode_matrix(mode, length) * d
+        M = mode_matrix(mode, length)
+        E = E + M * d
+        turn = turn + M[:3, :3] * d
     if tip_shortening is not None:
         E[0, 3] = E[0, 3] + tip_shortening
+    if second_order:
+        E[:3, :3] = E[:3, :3] + (turn @ turn) * 0.5
     return E
 
 
@@ -477,7 +492,7 @@ def chain_transforms(variables, robot, integrals, joints, delta):
     for i in range(1, robot.n_links):
         E = link_transform(variables, robot.links[i - 1].length, integrals[i - 1].modes, delta[i - 1],
                            tip_shortening(variables, robot, robot.links[i - 1], integrals[i - 1].modes,
-                                          delta[i - 1]))
+                                          delta[i - 1]), robot.geometric_stiffening)
         transforms.append(transforms[-1] @ E @ joint_transform(variables, robot.joints[i], joints[i]))
     return transforms
 
