@@ -3,14 +3,17 @@ not produce.
 
 1. Brute force: with ``geometric_stiffening = True``, ``I``, ``Re`` and the energies equal the
    Lagrange reference (tests/reference/lagrange.py), which puts the shortening
-   ``u = -1/2 sum delta_k delta_j G_kj`` into the position of every mass point and of the tip frame
-   and derives the equations from the energies, for one and two links with y, z, torsion and axial
+   ``u = -1/2 sum delta_k delta_j G_kj`` into the position of every mass point and of the tip frame,
+   turns the tip frame by the rotation to second order ``1 + Theta + ½ Theta²``, and derives the
+   equations from the energies, for one and two links with y, z, torsion and axial
    modes, a motor and a payload with rotary inertia, in both rotary-inertia conventions.
 2. Energy: undamped and unforced, T + V is conserved over 2 s (the kinematics is exact, so the
    model is Lagrangian); with damping and torques its change is the work of the torques minus the
    dissipation.
 3. Kinematics: the tip of a bent link with an axial mode is at ``l + delta_axial - 1/2 delta^T G(l)
-   delta`` along x_i (the stretch coordinate plus the shortening), G(l) by its own quadrature.
+   delta`` along x_i (the stretch coordinate plus the shortening), G(l) by its own quadrature; an
+   outboard link keeps its length as the tip frame it hangs on turns (the closed form of the
+   rotation to second order).
 4. The option: read from the description (a clear error otherwise), off for the packaged paper arm,
    structural (structure, cache key, parameters, the mismatch message), and ``gen-arm --stiffening``.
 """
@@ -115,6 +118,23 @@ def test_tip_is_stretch_plus_shortening(built_model):
     expected = [link.length + delta[3] - 0.5 * delta @ G @ delta, delta[0] + delta[1], delta[2]]
     assert 0.5 * delta @ G @ delta > 1e-3 * link.length
     np.testing.assert_allclose(tip, expected, rtol=0, atol=1e-13)
+
+
+def test_tip_frame_turns_by_the_rotation_to_second_order(request, built_model):
+    """The paper's arm, straight joints, link 1 bent, link 2 straight: link 2's tip is at link 1's
+    tip plus ``l2 (1 - psi²/2, psi, 0)``, psi = sum delta_k Psi_k(l1) the tip rotation (the rotation
+    ``1 + Theta + ½ Theta²``, which keeps link 2 at its length to fourth order in psi), not at
+    ``l2 (1, psi, 0)`` (``1 + Theta``, which lengthens it by ½ psi² l2)."""
+    robot = stiffened(request, "paper_arm")
+    model = built_model(robot)
+    link1, link2 = robot.links
+    delta = np.array([0.04, -0.006, 0.002])
+    psi = sum(d * mode.rotation(np.array([link1.length]))[0] for d, mode in zip(delta, all_link_modes(link1)))
+    x = np.zeros(model.ndof)
+    x[1:4] = delta                                  # q1, d1_y1..3, q2, d2_y1..3
+    tip1, tip2 = model.tip_positions(x)
+    assert 0.5 * psi**2 * link2.length > 1e-3
+    np.testing.assert_allclose(tip2 - tip1, link2.length * np.array([1 - psi**2 / 2, psi, 0.0]), rtol=0, atol=1e-13)
 
 
 # --- the option: description, structure, command line ---------------------------------------------
