@@ -305,3 +305,80 @@ def test_a_free_run_that_fails_numerically_does_not_blame_the_spin_rate(built_mo
         with pytest.raises(flexarm.SimulationError, match="RK4 diverged with the fixed step"):
             flexarm.simulate(model, flexarm.bang_bang((0.5, 0.1), ((0.25, 0.5), (0.3, 0.6))), 0.5,
                              integrator="compiled", method="rk4", h=1e-2)
+
+
+# ---- batches -------------------------------------------------------------------------------------
+
+def test_a_batch_with_prescribed_joints_equals_the_single_runs_bit_for_bit(model, planar_flexible_2link):
+    """Two runs (the arm, and one with a heavier payload), with one prescription for both and with each
+    run's own: every result equals its single ``simulate(..., integrator="compiled", prescribed=...)``."""
+    from dataclasses import replace
+    from flexarm.compiled_integrator import simulate_batch
+    link1, link2 = planar_flexible_2link.links
+    robots = (planar_flexible_2link, replace(planar_flexible_2link, links=(link1, replace(link2, tip_mass=0.2))))
+    torque = constant_torque([0.0, 0.0])
+    own = [{1: spin_up(2.0, 0.5)}, {1: quintic_move(0.0, 1.0, 0.4), 2: spin_up(1.0, 0.3)}]
+    for prescribed, per_run in ((own[0], own[:1] * 2), (own, own)):
+        batch = simulate_batch(model, robots, torque, 0.6, prescribed=prescribed, threads=2, output_rate=50.0)
+        for robot, run, single_prescribed in zip(robots, batch, per_run):
+            single = flexarm.simulate(model.with_parameters(robot), torque, 0.6, integrator="compiled",
+                                      prescribed=single_prescribed, output_rate=50.0)
+            assert run.prescribed_joints == single.prescribed_joints == tuple(sorted(single_prescribed))
+            for name in ("t", "x", "xd", "tau"):
+                np.testing.assert_array_equal(getattr(run, name), getattr(single, name))
+    assert np.abs(batch[0].x - batch[1].x).max() > 1e-3     # the runs differ
+
+
+def test_a_batch_prescription_names_its_run(model):
+    from flexarm.compiled_integrator import simulate_batch
+    parameters, torque = [model.parameters] * 2, constant_torque([0.0, 0.0])
+    with pytest.raises(ValueError, match=r"prescribed: expected one dict \{joint number: profile\} for every "
+                                         r"run, or 2, got 3"):
+        simulate_batch(model, parameters, torque, 0.1, prescribed=[{1: spin_up(1.0, 1.0)}] * 3)
+    with pytest.raises(ValueError, match=r"prescribed\[1\]: joint 3 is unknown"):
+        simulate_batch(model, parameters, torque, 0.1, prescribed=[{1: spin_up(1.0, 1.0)}, {3: spin_up(1.0, 1.0)}])
+    with pytest.raises(ValueError, match=r"prescribed: joint 3 is unknown"):
+        simulate_batch(model, parameters, torque, 0.1, prescribed={3: spin_up(1.0, 1.0)})
+
+
+# ---- sim-arm --prescribe -------------------------------------------------------------------------
+
+def test_sim_arm_run_prescribes_a_joint(tmp_path, capsys, monkeypatch):
+    """``sim-arm run --prescribe 1=quintic:0,30,0.2``: joint 1 follows the quintic move (degrees), its
+    torque column is the torque the move needs (equal to ``simulate``'s, bit for bit)."""
+    from conftest import BUILD_DIR
+    from flexarm import sim_cli
+    from flexarm.arms import default_arm
+    monkeypatch.setattr(sim_cli, "_can_plot", lambda: False)
+    argv = ["run", "--links", "1", "--modes", "1", "--prescribe", "1=quintic:0,30,0.2", "--t-final", "0.3",
+            "--rate", "100", "--integrator", "compiled", "--out", str(tmp_path), "--build-dir", str(BUILD_DIR)]
+    assert sim_cli.main(argv) == 0
+    written = SimulationResult.load_npz(tmp_path / "result.npz")
+    profile = quintic_move(0.0, np.radians(30.0), 0.2)
+    expected = flexarm.simulate(flexarm.build(default_arm(1, 1), build_dir=BUILD_DIR), constant_torque([0.0]), 0.3,
+                                integrator="compiled", prescribed={1: profile}, output_rate=100.0)
+    assert written.prescribed_joints == (1,)
+    np.testing.assert_array_equal(written.tau, expected.tau)
+    np.testing.assert_allclose(written.q[:, 0], [profile(t)[0] for t in written.t], rtol=0, atol=1e-15)
+    assert np.abs(written.tau[:, 0]).max() > 1e-3
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("1=spin:1,2", r"--prescribe '1=spin:1,2': expected JOINT=spin_up:OMEGA,RAMP or JOINT=quintic:FROM,TO,"),
+    ("x=spin_up:1,2", r"--prescribe 'x=spin_up:1,2': expected JOINT="),
+    ("1=spin_up:1", r"--prescribe '1=spin_up:1': expected JOINT="),
+    ("3=spin_up:1,2", r"--prescribe '3=spin_up:1,2': joint 3 is unknown; the joints are numbered 1 to 2"),
+])
+def test_bad_prescribe_specs_are_named(spec, message):
+    from flexarm.sim_cli import prescription
+    with pytest.raises(ValueError, match=message):
+        prescription([spec], 2)
+    with pytest.raises(ValueError, match=r"joint 1 is prescribed twice"):
+        prescription(["1=spin_up:1,2", "1=quintic:0,10,1"], 2)
+
+
+def test_prescribe_applies_only_to_sim_arm_run(capsys):
+    from flexarm import sim_cli
+    with pytest.raises(SystemExit):
+        sim_cli.main(["paper", "--prescribe", "1=spin_up:1,2"])
+    assert "--prescribe applies only to 'sim-arm run'" in capsys.readouterr().err

@@ -33,7 +33,7 @@ from .control import Controller, UserLaw, law_failure
 from .integration import (check_options, initial_state, positive_integer, real_array, result,
                           simulation_error)
 from .parameters import parameter_values
-from .prescribed import SPIN_UP
+from .prescribed import SPIN_UP, check_prescription
 from .results import SolverStats
 from .robot import Robot, RobotDescriptionError, require_robot
 from .torques import TorqueEvaluationError, TorqueTable
@@ -95,7 +95,7 @@ def simulate_compiled(model, torque, t_final, *, x0=None, xd0=None, method=None,
 def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=None, xd0s=None,
                    method=None, t_eval=None, output_rate=None, rtol=None, atol=None, max_step=None,
                    min_step=None, max_steps=None, h=None, step_control=None, threads=None,
-                   on_failure="raise"):
+                   on_failure="raise", prescribed=None):
     """Many compiled simulations of one model's code, each with its own parameters, start and torques.
 
     Parameters
@@ -121,6 +121,11 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
     on_failure : {"raise", "return"}
         "raise": a failed run raises its SimulationError (the message names the run); "return":
         the list holds the SimulationError (with its partial result) in place of that run's result.
+    prescribed : dict of int to profile, or a sequence of N of them (None or {} for none), optional
+        Prescribed joint motion as in ``flexarm.simulate(..., integrator="compiled",
+        prescribed=...)``, the built-in profiles only: one dict for every run, or each run's own.
+        Each run is that single run's C call (so its result is the same, bit for bit), the runs
+        spread over the threads.
 
     Returns
     -------
@@ -134,6 +139,9 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
                             output_rate=output_rate, rtol=rtol, atol=atol, max_step=max_step,
                             min_step=min_step, max_steps=max_steps, h=h, step_control=step_control)
     threads = _thread_count(threads, on_failure)
+    prescriptions = _prescriptions(model, prescribed, torques)
+    if any(p is not None for p in prescriptions):
+        return _prescribed_batch(model, parameters, torques, y0, options, prescriptions, threads, on_failure)
     return _batch(model, parameters, torques, y0, options, threads, on_failure, named_runs=n > 1)
 
 
@@ -149,9 +157,46 @@ def run(model, torque, y0, options, prescription=None):
                   named_runs=False)[0]
 
 
-def _prescribed_run(model, torque, y0, options, prescription):
+def _prescriptions(model, prescribed, torques):
+    """Each run's checked Prescription (None: no prescribed joint), list of length N."""
+    n = len(torques)
+    shared = prescribed is None or isinstance(prescribed, dict)
+    items = [prescribed] * n if shared else list(prescribed)
+    if len(items) != n:
+        raise ValueError(f"prescribed: expected one dict {{joint number: profile}} for every run, or {n}, "
+                         f"got {len(items)}")
+    checked = []
+    for k, (item, torque) in enumerate(zip(items, torques)):
+        try:
+            checked.append(check_prescription(model, item, torque, "compiled"))
+        except (TypeError, ValueError) as error:
+            if shared:
+                raise
+            raise type(error)(str(error).replace("prescribed", f"prescribed[{k}]", 1)) from None
+    return checked
+
+
+def _prescribed_batch(model, parameters, torques, y0, options, prescriptions, threads, on_failure):
+    """The runs of a batch with prescribed joints, each by :func:`_prescribed_run` (a run without any
+    by the plain integrator), spread over `threads` threads."""
+    named = len(parameters) > 1
+
+    def one(k):
+        if prescriptions[k] is None:
+            return _batch(model, parameters[k:k + 1], torques[k:k + 1], y0[k:k + 1], options, 1,
+                          on_failure, named_runs=False)[0]
+        return _prescribed_run(model, torques[k], y0[k], options, prescriptions[k], parameters[k],
+                               k if named else None, on_failure)
+    if threads == 1 or len(parameters) == 1:
+        return [one(k) for k in range(len(parameters))]
+    with ThreadPoolExecutor(max_workers=min(threads, len(parameters))) as pool:
+        return list(pool.map(one, range(len(parameters))))
+
+
+def _prescribed_run(model, torque, y0, options, prescription, parameters=None, index=None, on_failure="raise"):
     """One run of ``<prefix>simulate_prescribed``: the free joints under `torque`, the prescribed ones
-    along their built-in profiles."""
+    along their built-in profiles; with the model's parameters unless `parameters` are given, and
+    `index` naming the run of a batch in its error."""
     ffi, pointer = model.ffi, model.ffi.from_buffer
     c_options = _COptions(model, options)
     offsets, times, values, zoh = _knot_arrays([torque if isinstance(torque, TorqueTable) else None],
@@ -162,13 +207,14 @@ def _prescribed_run(model, torque, y0, options, prescription):
     samples = np.zeros((len(options.times), model.c_symbol("SAMPLE_WIDTH")))
     report = ffi.new(f"{model.c_prefix}sim_report *")
     rtol, atol = (_per_component(value, len(y0)) for value in (options.rtol, options.atol))
-    parameters, y0 = model.parameters, np.ascontiguousarray(y0, dtype=float)
+    parameters = np.ascontiguousarray(model.parameters if parameters is None else parameters, dtype=float)
+    y0 = np.ascontiguousarray(y0, dtype=float)
     model.c_symbol("simulate_prescribed")(
         pointer("double[]", parameters), pointer("double[]", y0), int(offsets[1]), pointer("double[]", times),
         pointer("double[]", values), int(zoh[0]), control, len(prescription.joints), joints.array,
         pointer("double[]", rtol), pointer("double[]", atol), c_options.struct, pointer("double[]", samples),
         report)
-    return _outcome(model, None, report[0], samples, options, "raise", prescription.joints)
+    return _outcome(model, index, report[0], samples, options, on_failure, prescription.joints)
 
 
 class CPrescribed:
