@@ -35,7 +35,8 @@ from .plots import MatplotlibMissing, require_matplotlib, save_figures
 from .robot import ROTARY_INERTIA, load_robot
 from .integration import METHODS, SimulationError
 from .simulate import simulate
-from .torques import INTERPOLATIONS, TorqueTable, bang_bang
+from .prescribed import quintic_move, spin_up
+from .torques import INTERPOLATIONS, TorqueTable, bang_bang, constant_torque
 
 
 PLOT_RATE = 5000.0
@@ -83,6 +84,11 @@ def _parser():
     parser.add_argument("--torque-table", type=Path, metavar="FILE.csv",
                         help="CSV of torques: rows t [s], tau1 ... taun [N m], after an optional "
                              "header row of names")
+    parser.add_argument("--prescribe", action="append", metavar="JOINT=PROFILE",
+                        help="run: joint JOINT follows a built-in profile instead of its torque, "
+                             "'spin_up:OMEGA,RAMP' [rad/s, s] or 'quintic:FROM,TO,DURATION[,START]' [deg, s]; "
+                             "repeatable; its torque column is then the torque the motion needs (no torque "
+                             "options: the free joints get none)")
     parser.add_argument("--interpolation", choices=INTERPOLATIONS,
                         help="torque table interpolation (default linear)")
     parser.add_argument("--to", help="move: comma-separated target angle of each joint [deg]")
@@ -154,6 +160,8 @@ def _conflicts(args, paper):
         return _sweep_conflicts(args, paper)
     if args.spec is not None or args.scheduler is not None or args.workers is not None:
         return "SPEC.toml, --scheduler and --workers apply only to 'sim-arm sweep'"
+    if args.prescribe is not None and (paper or args.command != "run"):
+        return "--prescribe applies only to 'sim-arm run'"
     if args.robot is not None and any(v is not None for v in (args.links, args.modes, args.rotary_inertia)):
         return "--robot excludes --links, --modes and --rotary-inertia: the description gives them"
     move = args.command == "move"
@@ -271,11 +279,12 @@ def _model(args, paper=False):
 def _run(args, figures):
     """``sim-arm run``: simulate, write the files, print the statistics."""
     model = _model(args)
-    torque = _torque(args, model.n_links)
+    prescribed = prescription(args.prescribe or (), model.n_links)
+    torque = _torque(args, model.n_links, bool(prescribed))
     rate, step = _rates(args, figures)
     dense = simulate(model, torque, 1.2 if args.t_final is None else args.t_final,
                      method=args.method, rtol=args.rtol, h=args.h, integrator=args.integrator,
-                     output_rate=rate * step)
+                     output_rate=rate * step, prescribed=prescribed or None)
     result = dense.every(step)
     written = _write(result, args.out or Path("out/sim"), figures, args, model, dense)
     print(_statistics_table(experiment.statistics(result)))
@@ -433,16 +442,47 @@ def _modes_table(free, locked):
     return "\n".join(lines)
 
 
-def _torque(args, n_links):
-    """The torque input the options describe."""
+def _torque(args, n_links, prescribed=False):
+    """The torque input the options describe; none (zeros) when joints are prescribed and no torque
+    option is given."""
     if args.torque_table is not None:
         return read_torque_table(args.torque_table, n_links, args.interpolation or "linear")
+    if prescribed and args.peaks is None and args.switch is None:
+        return constant_torque(np.zeros(n_links))
     if args.peaks is None or args.switch is None:
         raise ValueError("bang-bang torques need --peaks (one per joint) and --switch "
                          "(t_acc_end,t_dec_end per joint), or give --torque-table")
     peaks = _numbers(args.peaks, "--peaks", n_links)
     switch = _numbers(args.switch, "--switch", 2 * n_links).reshape(n_links, 2)
     return bang_bang(peaks, switch, 0.0 if args.smoothing is None else args.smoothing)
+
+
+PRESCRIBE_FORMS = "JOINT=spin_up:OMEGA,RAMP or JOINT=quintic:FROM,TO,DURATION[,START]"
+
+
+def prescription(specs, n_links):
+    """``{joint: profile}`` of the ``--prescribe`` specs (:data:`PRESCRIBE_FORMS`; quintic angles in
+    degrees); a bad spec is a ValueError naming it."""
+    out = {}
+    for spec in specs:
+        joint, _, profile = spec.partition("=")
+        name, _, numbers = profile.partition(":")
+        try:
+            values = [float(v) for v in numbers.split(",")]
+            j = int(joint)
+        except ValueError:
+            raise ValueError(f"--prescribe {spec!r}: expected {PRESCRIBE_FORMS}") from None
+        if not 1 <= j <= n_links:
+            raise ValueError(f"--prescribe {spec!r}: joint {j} is unknown; the joints are numbered 1 to {n_links}")
+        if j in out:
+            raise ValueError(f"--prescribe {spec!r}: joint {j} is prescribed twice")
+        if name == "spin_up" and len(values) == 2:
+            out[j] = spin_up(*values)
+        elif name == "quintic" and len(values) in (3, 4):
+            out[j] = quintic_move(np.radians(values[0]), np.radians(values[1]), *values[2:])
+        else:
+            raise ValueError(f"--prescribe {spec!r}: expected {PRESCRIBE_FORMS}")
+    return out
 
 
 def _numbers(text, option, count):
