@@ -15,8 +15,16 @@ the link's y-mode amplitudes.
 The run is repeated with twice the elements and half the step: the JSON records the largest change
 (the discretisation's error estimate) next to the peak.
 
-Run: ``.venv/bin/python benchmarks/spinup_exudyn.py [--elements 16] [--step 1e-3]`` (Exudyn: the bench
-extra, ``pip install -e '.[bench]'``); it writes tests/data/spinup_exudyn.json.
+``--study`` writes no JSON; it prints two Markdown tables that say where flexarm's difference to the
+FE beam comes from. (1) Exudyn's convergence: each mesh and step against the finest, and flexarm's
+stiffened beam (4 and 6 modes) against each. (2) The amplitude: the spin-up to 10 rad/s over longer
+ramps Ts (the same final rate, so the same centrifugal stiffening, smaller deflections), flexarm's
+difference relative to the peak divided by (peak / L)^2: a difference from the kinematics' terms
+beyond second order in the slope, which the shortening u = -1/2 delta^T G delta leaves out, falls
+with the square of the deflection; a discretisation error would not.
+
+Run: ``.venv/bin/python benchmarks/spinup_exudyn.py [--elements 16] [--step 1e-3] [--study]`` (Exudyn:
+the bench extra, ``pip install -e '.[bench]'``); it writes tests/data/spinup_exudyn.json.
 """
 from __future__ import annotations
 
@@ -44,9 +52,10 @@ NEWTON_ABSOLUTE_TOLERANCE = 1e-6
 """Absolute residual [N] at which Newton stops (the default 1e-10 is below the round-off of EA ~ 3e7 N)."""
 
 
-def spinup_run(omega, n_elements, step):
-    """Exudyn's tip deflection history of the spin-up to `omega` [rad/s]: (t, d), ndarrays (N,) at RATE."""
-    profile = spin_up(omega, RAMP)
+def spinup_run(omega, n_elements, step, ramp=RAMP, t_final=T_FINAL):
+    """Exudyn's tip deflection history of the spin-up to `omega` [rad/s] over `ramp` [s], until
+    `t_final` [s]: (t, d), ndarrays (N,) at RATE."""
+    profile = spin_up(omega, ramp)
     container = exu.SystemContainer()
     mbs = container.AddSystem()
     le = LENGTH / n_elements
@@ -67,8 +76,8 @@ def spinup_run(omega, n_elements, step):
                                       outputVariableType=exu.OutputVariableType.Position))
     mbs.Assemble()
     settings = exu.SimulationSettings()
-    settings.timeIntegration.endTime = T_FINAL
-    settings.timeIntegration.numberOfSteps = int(round(T_FINAL / step))
+    settings.timeIntegration.endTime = t_final
+    settings.timeIntegration.numberOfSteps = int(round(t_final / step))
     settings.timeIntegration.generalizedAlpha.spectralRadius = 1.0
     settings.timeIntegration.newton.absoluteTolerance = NEWTON_ABSOLUTE_TOLERANCE
     settings.solution.file.write = False
@@ -81,11 +90,55 @@ def spinup_run(omega, n_elements, step):
     return t, -np.sin(theta) * x + np.cos(theta) * y
 
 
+STUDY_GRID = ((16, 1e-3), (32, 1e-3), (16, 5e-4), (32, 5e-4), (64, 2.5e-4))
+"""(elements, step [s]) of the convergence study; the last is the finest."""
+STUDY_RAMPS = (15.0, 30.0, 60.0)
+"""Spin-up times Ts [s] of the amplitude study (each run ends 5 s after its ramp)."""
+
+
+def _flexarm_deflection(model, omega, ramp, times):
+    """flexarm's tip deflection of the prescribed spin-up at `times`, ndarray (N,)."""
+    run = flexarm.simulate(model, flexarm.constant_torque([0.0]), float(times[-1]), integrator="compiled",
+                           prescribed={1: spin_up(omega, ramp)}, t_eval=times, rtol=1e-10, atol=1e-12)
+    return run.tip_deflection("y")[:, 0]
+
+
+def study(modes=(4, 6)):
+    """Markdown: the convergence table and the amplitude table of the module docstring."""
+    from spinup_figure import spinup_robot
+    beam = {"length": LENGTH, "EA": EA, "EI": EI, "rho_A": RHO_A, "rho_I": RHO_I}
+    models = {m: flexarm.build(spinup_robot(beam, m, True)) for m in modes}
+    lines = ["| Omega_s rad/s | Cable2D elements | h s | peak m | max |d - finest| / peak | "
+             + " | ".join(f"flexarm {m} modes: max |diff| / peak" for m in modes) + " |",
+             "|---:|---:|---:|---:|---:|" + "---:|" * len(modes)]
+    for omega in SPEEDS:
+        runs = {key: spinup_run(omega, *key) for key in STUDY_GRID}
+        t, finest = runs[STUDY_GRID[-1]]
+        ours = {m: _flexarm_deflection(model, omega, RAMP, t) for m, model in models.items()}
+        for (n, h), (_, d) in runs.items():
+            peak = np.abs(d).max()
+            lines.append(f"| {omega:g} | {n} | {h:g} | {peak:.5f} | {np.abs(d - finest).max() / peak:.1e} | "
+                         + " | ".join(f"{np.abs(y - d).max() / peak:.3%}" for y in ours.values()) + " |")
+    lines += ["", f"| Ts s (Omega_s = 10 rad/s) | peak m | peak / L | flexarm {modes[0]} modes: max |diff| / peak "
+              "| (max |diff| / peak) / (peak / L)^2 |", "|---:|---:|---:|---:|---:|"]
+    for ramp in STUDY_RAMPS:
+        t, d = spinup_run(10.0, *STUDY_GRID[0], ramp=ramp, t_final=ramp + 5.0)
+        peak, difference = np.abs(d).max(), np.abs(_flexarm_deflection(models[modes[0]], 10.0, ramp, t) - d).max()
+        lines.append(f"| {ramp:g} | {peak:.4f} | {peak / LENGTH:.4f} | {difference / peak:.3%} | "
+                     f"{difference / peak / (peak / LENGTH) ** 2:.2f} |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--elements", type=int, default=16, help="Cable2D elements of the reference run")
     parser.add_argument("--step", type=float, default=1e-3, help="fixed step of the reference run [s]")
+    parser.add_argument("--study", action="store_true", help="print the convergence and amplitude tables "
+                                                             "(no JSON)")
     args = parser.parse_args()
+    if args.study:
+        print(study())
+        return
     runs = {}
     for omega in SPEEDS:
         t, d = spinup_run(omega, args.elements, args.step)

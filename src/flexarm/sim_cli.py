@@ -5,7 +5,8 @@ builds (or loads from the cache) an arm of :mod:`flexarm.arms`, or ``--robot FIL
 one, drives it from rest by bang–bang torques or by ``--torque-table FILE.csv``, and writes
 ``result.npz``, ``result.csv`` and the PNG figures of :mod:`flexarm.plots` to ``--out`` (without
 matplotlib it says so first and writes no figures); it prints the mean and standard deviation of
-every response. ``sim-arm paper`` runs the paper's experiment
+every response; ``--prescribe JOINT=PROFILE`` makes joints follow a built-in profile of
+:mod:`flexarm.prescribed` (:func:`prescription`). ``sim-arm paper`` runs the paper's experiment
 (:mod:`flexarm.experiment`) with the fitted switch times (``--refit`` fits them again) and prints
 the Table 3 comparison; its arm has the paper's rotary-inertia convention
 (:data:`flexarm.experiment.ROTARY_INERTIA`) unless ``--rotary-inertia`` says otherwise.
