@@ -90,7 +90,7 @@ def spinup_run(omega, n_elements, step, ramp=RAMP, t_final=T_FINAL):
     return t, -np.sin(theta) * x + np.cos(theta) * y
 
 
-STUDY_GRID = ((16, 1e-3), (32, 1e-3), (16, 5e-4), (32, 5e-4), (64, 2.5e-4))
+STUDY_GRID = ((8, 1e-3), (16, 1e-3), (16, 5e-4), (32, 5e-4))
 """(elements, step [s]) of the convergence study; the last is the finest."""
 STUDY_RAMPS = (15.0, 30.0, 60.0)
 """Spin-up times Ts [s] of the amplitude study (each run ends 5 s after its ramp)."""
@@ -119,10 +119,12 @@ def study(modes=(4, 6)):
             peak = np.abs(d).max()
             lines.append(f"| {omega:g} | {n} | {h:g} | {peak:.5f} | {np.abs(d - finest).max() / peak:.1e} | "
                          + " | ".join(f"{np.abs(y - d).max() / peak:.3%}" for y in ours.values()) + " |")
-    lines += ["", f"| Ts s (Omega_s = 10 rad/s) | peak m | peak / L | flexarm {modes[0]} modes: max |diff| / peak "
-              "| (max |diff| / peak) / (peak / L)^2 |", "|---:|---:|---:|---:|---:|"]
+    n, h = STUDY_GRID[1]
+    lines += ["", f"| Ts s (Omega_s = 10 rad/s; Exudyn {n} elements, h = {h:g} s) | peak m | peak / L "
+              f"| flexarm {modes[0]} modes: max |diff| / peak | (max |diff| / peak) / (peak / L)^2 |",
+              "|---:|---:|---:|---:|---:|"]
     for ramp in STUDY_RAMPS:
-        t, d = spinup_run(10.0, *STUDY_GRID[0], ramp=ramp, t_final=ramp + 5.0)
+        t, d = spinup_run(10.0, n, h, ramp=ramp, t_final=ramp + 5.0)
         peak, difference = np.abs(d).max(), np.abs(_flexarm_deflection(models[modes[0]], 10.0, ramp, t) - d).max()
         lines.append(f"| {ramp:g} | {peak:.4f} | {peak / LENGTH:.4f} | {difference / peak:.3%} | "
                      f"{difference / peak / (peak / LENGTH) ** 2:.2f} |")
