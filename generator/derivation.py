@@ -185,29 +185,27 @@ class _Shortening:
 
     With the bending pairs p = (k, j), k <= j, of one plane, ``u(eta) = sum_p kappa_p G_p(eta)``,
     ``kappa_p = -1/2 mu_p delta_k delta_j`` (mu_p = 1 for k = j, else 2), so that a point of the link is
-    at ``r = eta_hat + sum_a delta_a r_a + u e_x``. Every integral of products of r, its partial
-    derivatives and rates is a sum over the basis {1, eta, phi_a, G_p} of the Gram integrals
-    (C3, C2, C1 and, with a G_p, the runtime parameters G0, G1, G2, G3). The 4-vector
-    ``z_p = 1/2 int rho r G_p (+ tip)`` and its rate ``zd_p`` collect the G_p terms.
+    at ``r = eta_hat + sum_a delta_a r_a + u e_x``. The integrals the recursion needs are kept as
+    scalars in mode space, through ``w_f = du/ddelta_f = sum_p (dkappa_p/ddelta_f) G_p`` (linear in
+    delta; zero unless f bends): with ``u = 1/2 sum_f delta_f w_f`` (u is quadratic in delta) and
+    ``r_dot = sum_f delta_dot_f dr/ddelta_f`` every pseudo-inertia is a sum of
+    ``C1_kf(delta) = 1/2 int rho (dr/ddelta_k)(dr/ddelta_f)^T`` and of the moments of w_f below, so
+    the cubic and quartic terms are never expanded into every matrix entry. Each "1/2 int rho"
+    includes the tip mass at l, as the runtime parameters G0 .. G3 do.
     """
 
     def __init__(self, lk: "_Link", rec: _Recorder):
-        self.lk, i = lk, lk.i
+        self.lk, i, m = lk, lk.i, len(lk.link.modes)
         self.pairs = bending_pairs(lk.link)
-        self.kappa, self.kappa_dot, self.kappa_ddot = [], [], []
+        self.kappa, self.kappa_ddot = [], []
         for n, (k, j) in enumerate(self.pairs):
             mu = sp.Rational(1, 2) if k == j else 1
             dk, dj, vk, vj = lk.delta[k], lk.delta[j], lk.delta_dot[k], lk.delta_dot[j]
             self.kappa.append(rec.scalar(f"ka{i}_{n}", -mu * dk * dj))
-            self.kappa_dot.append(rec.scalar(f"kad{i}_{n}", -mu * (vk * dj + dk * vj)))
             self.kappa_ddot.append(rec.scalar(f"kadd{i}_{n}", -2 * mu * vk * vj))
-        count = len(self.pairs)
-        self.g3_kappa = [rec.scalar(f"sg{i}_{p}", self.kappa_sum(self.kappa, p)) for p in range(count)]
-        self.z = [rec.matrix(f"Z{i}_{p}", self.moment(p, lk.delta, self.param("G1_{i}_{k}_{j}", p)
-                                                      + self.g3_kappa[p], self.param("G0_{i}_{k}_{j}", p)))
-                  for p in range(count)]
-        self.z_dot = [rec.matrix(f"Zd{i}_{p}", self.moment(p, lk.delta_dot, self.kappa_sum(self.kappa_dot, p), 0))
-                      for p in range(count)]
+        self.bending = [f for f in range(m) if any(f in pair for pair in self.pairs)]
+        self.displacing = [a for a, mode in enumerate(lk.link.modes) if mode.component >= 0]
+        self.moments(rec)
 
     def param(self, pattern: str, p: int) -> sp.Symbol:
         return self.lk.param(pattern, *self.pairs[p])
@@ -218,19 +216,6 @@ class _Shortening:
     def g3(self, p: int, q: int) -> sp.Symbol:
         p, q = min(p, q), max(p, q)
         return self.lk.params("G3_{i}_{k}_{j}_{m}_{n}", self.lk.i, *self.pairs[p], *self.pairs[q])
-
-    def kappa_sum(self, coefficients, p: int) -> sp.Expr:
-        """sum_q coefficients_q G3_pq."""
-        return sum(c * self.g3(p, q) for q, c in enumerate(coefficients))
-
-    def moment(self, p: int, amplitudes, x_entry, last) -> sp.Matrix:
-        """``1/2 int rho v G_p (+ tip)`` of a field v = (x_entry's part) + sum_a amplitudes_a r_a: the
-        4-vector ``[x_entry + sum_axial a_a G2_ap, sum_y a_a G2_ap, sum_z a_a G2_ap, last]``."""
-        v = sp.Matrix([x_entry, 0, 0, last])
-        for a, mode in enumerate(self.lk.link.modes):
-            if mode.component >= 0:
-                v[mode.component] += amplitudes[a] * self.g2(a, p)
-        return v
 
     def partial(self, p: int, f: int) -> sp.Expr:
         """d kappa_p / d delta_f."""
@@ -245,59 +230,108 @@ class _Shortening:
         """sum_p coefficients_p G_p(l): the tip's shortening (or its rates, partial derivatives)."""
         return sum(c * self.param("Gl_{i}_{k}_{j}", p) for p, c in enumerate(coefficients))
 
-    def b5(self) -> sp.Matrix:
-        """B5's part with G: ``e_x h^T + h e_x^T + (kappa G3 kappa) e_x e_x^T``, h = sum_p kappa_p
-        (z_p - (G3 kappa)_p e_x)."""
-        h = sum((c * (z - g * sp.Matrix([1, 0, 0, 0])) for c, z, g in zip(self.kappa, self.z, self.g3_kappa)),
-                sp.zeros(4, 1))
-        quartic = sum(c * g for c, g in zip(self.kappa, self.g3_kappa))
-        return _row0(h) + _column0(h) + quartic * E00
+    def moments(self, rec: _Recorder) -> None:
+        """Record the moments of w_f (f bending, a displacing mode, q a pair, r_ddot_v = u_ddot_v e_x):
+        ``V_af = 1/2 int rho phi_a w_f``, ``W0_f = 1/2 int rho w_f``, ``W1_f = 1/2 int rho eta w_f``,
+        ``t_fq = 1/2 int rho w_f G_q``, ``g_kf = 1/2 int rho w_k w_f``, ``uw_f = 1/2 int rho u w_f =
+        1/2 sum_k delta_k g_kf``, ``uphi_f = 1/2 int rho u phi_f = 1/2 sum_k delta_k V_fk`` and of the
+        velocity part of the shortening's acceleration ``u_ddot_v = sum_p kappa_ddot_p G_p``:
+        ``A0, A1, A2_a`` (its moments with 1, eta, phi_a) and ``wa_f = 1/2 int rho w_f u_ddot_v``;
+        ``hb = 1/2 int rho r_lin u = 1/2 sum_f delta_f h_f`` (:meth:`linear_moment`)."""
+        i, pairs, delta = self.lk.i, range(len(self.pairs)), self.lk.delta
+        by_pair = lambda coefficients, value: sum(c * value(p) for p, c in zip(pairs, coefficients))  # noqa: E731
+        self.v, self.w0, self.w1, self.t, self.g, self.wa = {}, {}, {}, {}, {}, {}
+        for f in self.bending:
+            d = self.partials(f)
+            self.w0[f] = rec.scalar(f"W0{i}_{f}", by_pair(d, lambda p: self.param("G0_{i}_{k}_{j}", p)))
+            self.w1[f] = rec.scalar(f"W1{i}_{f}", by_pair(d, lambda p: self.param("G1_{i}_{k}_{j}", p)))
+            for a in self.displacing:
+                self.v[(a, f)] = rec.scalar(f"V{i}_{a}_{f}", by_pair(d, lambda p: self.g2(a, p)))
+            for q in pairs:
+                self.t[(f, q)] = rec.scalar(f"tG{i}_{f}_{q}", by_pair(d, lambda p: self.g3(p, q)))
+        for f in self.bending:
+            for k in (k for k in self.bending if k <= f):
+                self.g[(k, f)] = self.g[(f, k)] = rec.scalar(
+                    f"gw{i}_{k}_{f}", by_pair(self.partials(k), lambda q: self.t[(f, q)]))
+            self.wa[f] = rec.scalar(f"wa{i}_{f}", by_pair(self.kappa_ddot, lambda q: self.t[(f, q)]))
+        self.uw = {f: rec.scalar(f"uw{i}_{f}", sum(delta[k] * self.g[(k, f)] for k in self.bending) / 2)
+                   for f in self.bending}
+        self.uphi = {a: rec.scalar(f"uphi{i}_{a}", sum(delta[k] * self.v[(a, k)] for k in self.bending) / 2)
+                     for a in self.displacing}
+        self.a0 = rec.scalar(f"A0{i}", by_pair(self.kappa_ddot, lambda p: self.param("G0_{i}_{k}_{j}", p)))
+        self.a1 = rec.scalar(f"A1{i}", by_pair(self.kappa_ddot, lambda p: self.param("G1_{i}_{k}_{j}", p)))
+        self.a2 = {a: rec.scalar(f"A2{i}_{a}", by_pair(self.kappa_ddot, lambda p: self.g2(a, p)))
+                   for a in self.displacing}
+        self.hb = rec.matrix(f"hb{i}", sum((delta[f] * self.linear_moment(f) for f in self.bending),
+                                           sp.zeros(4, 1)) / 2)
 
-    def own_row(self, f: int, coefficients) -> sp.Matrix:
-        """``e_x e_cf^T sum_p coefficients_p G2_fp`` (zero for a torsion mode f)."""
-        component = self.lk.link.modes[f].component
-        m = sp.zeros(4, 4)
-        if component >= 0:
-            m[0, component] = sum(c * self.g2(f, p) for p, c in enumerate(coefficients))
-        return m
-
-    def n(self, f: int) -> sp.Matrix:
-        """N_f's part with G: ``1/2 int rho r dr/ddelta_f^T`` minus the linear field's."""
-        column = sum((c * z for c, z in zip(self.partials(f), self.z)), sp.zeros(4, 1))
-        return self.own_row(f, self.kappa) + _column0(column)
-
-    def n_dot(self, f: int) -> sp.Matrix:
-        """N_dot_f's part with G: ``1/2 int rho r_dot dr/ddelta_f^T`` minus the linear field's."""
-        column = sum((c * z for c, z in zip(self.partials(f), self.z_dot)), sp.zeros(4, 1))
-        return self.own_row(f, self.kappa_dot) + _column0(column)
-
-    def partial_moment(self, p: int, k: int) -> sp.Matrix:
-        """``1/2 int rho (dr/ddelta_k) G_p``: G2_kp e_ck + sum_q (d kappa_q/d delta_k) G3_qp e_x."""
-        v = sp.zeros(4, 1)
-        component = self.lk.link.modes[k].component
-        if component >= 0:
-            v[component] = self.g2(k, p)
-        v[0] += self.kappa_sum(self.partials(k), p)
-        return v
+    def component(self, a: int) -> int:
+        return self.lk.link.modes[a].component
 
     def c1(self, k: int, f: int) -> sp.Matrix:
-        """C1_kf's part with G: ``1/2 int rho (dr/ddelta_k)(dr/ddelta_f)^T`` minus the linear field's."""
-        column = sum((c * self.partial_moment(p, k) for p, c in enumerate(self.partials(f))), sp.zeros(4, 1))
-        return self.own_row(f, self.partials(k)) + _column0(column)
+        """C1_kf's part with G, ``1/2 int rho (dr/ddelta_k)(dr/ddelta_f)^T`` minus the linear field's:
+        ``V_fk`` at (0, c_f), ``V_kf`` at (c_k, 0), ``g_kf`` at (0, 0)."""
+        m = sp.zeros(4, 4)
+        if f in self.bending and k in self.displacing:
+            m[self.component(k), 0] += self.v[(k, f)]
+        if k in self.bending and f in self.displacing:
+            m[0, self.component(f)] += self.v[(f, k)]
+        if k in self.bending and f in self.bending:
+            m[0, 0] += self.g[(k, f)]
+        return m
+
+    def linear_moment(self, f: int) -> sp.Matrix:
+        """``h_f = 1/2 int rho r_lin w_f`` (r_lin the linear field): [W1_f, 0, 0, W0_f] + sum_k delta_k
+        V_kf e_ck (zero for f not bending)."""
+        h = sp.zeros(4, 1)
+        if f in self.bending:
+            h[0], h[3] = self.w1[f], self.w0[f]
+            for k in self.displacing:
+                h[self.component(k)] += self.lk.delta[k] * self.v[(k, f)]
+        return h
+
+    def n(self, f: int) -> sp.Matrix:
+        """N_f's part with G, ``1/2 int rho r dr/ddelta_f^T`` minus the linear field's: column 0
+        ``h_f + uw_f e_x``, and ``uphi_f`` at (0, c_f)."""
+        column = self.linear_moment(f)
+        if f in self.bending:
+            column[0] += self.uw[f]
+        m = _column0(column)
+        if f in self.displacing:
+            m[0, self.component(f)] += self.uphi[f]
+        return m
+
+    def b5(self) -> sp.Matrix:
+        """B5's part with G, ``e_x hb^T + hb e_x^T + (1/2 int rho u^2) e_x e_x^T``,
+        ``1/2 int rho u^2 = 1/2 sum_f delta_f uw_f``."""
+        quartic = sum(self.lk.delta[f] * self.uw[f] for f in self.bending) / 2
+        return _row0(self.hb) + _column0(self.hb) + quartic * E00
 
     def bv(self) -> sp.Matrix:
-        """``1/2 int rho r r_ddot_v^T``, r_ddot_v = sum_p kappa_ddot_p G_p e_x (the velocity part)."""
-        return _column0(sum((c * z for c, z in zip(self.kappa_ddot, self.z)), sp.zeros(4, 1)))
+        """``1/2 int rho r r_ddot_v^T``: column 0 ``[A1 + sum_axial delta_a A2_a + 1/2 sum_f delta_f
+        wa_f, sum_y delta_a A2_a, sum_z delta_a A2_a, A0]``."""
+        delta = self.lk.delta
+        v = sp.Matrix([self.a1 + sum(delta[f] * self.wa[f] for f in self.bending) / 2, 0, 0, self.a0])
+        for a in self.displacing:
+            v[self.component(a)] += delta[a] * self.a2[a]
+        return _column0(v)
 
     def bv_mode(self, f: int) -> sp.Matrix:
-        """``1/2 int rho (dr/ddelta_f) r_ddot_v^T``."""
-        return _column0(sum((c * self.partial_moment(p, f) for p, c in enumerate(self.kappa_ddot)),
-                            sp.zeros(4, 1)))
+        """``1/2 int rho (dr/ddelta_f) r_ddot_v^T``: column 0 ``A2_f e_cf + wa_f e_x``."""
+        v = sp.zeros(4, 1)
+        if f in self.displacing:
+            v[self.component(f)] += self.a2[f]
+        if f in self.bending:
+            v[0] += self.wa[f]
+        return _column0(v)
 
-    def gravity(self, coefficients) -> sp.Expr:
-        """Entry 0 of rbar's part with G, ``int rho u + M u(l) = 2 sum_p kappa_p G0_p`` (or, with
-        the partial derivatives as coefficients, of d rbar/d delta_f)."""
-        return 2 * sum(c * self.param("G0_{i}_{k}_{j}", p) for p, c in enumerate(coefficients))
+    def gravity(self) -> sp.Expr:
+        """``int rho u + M u(l) = 2 hb_3``: entry 0 of rbar's part with G."""
+        return 2 * self.hb[3]
+
+    def gravity_partial(self, f: int) -> sp.Expr:
+        """Its partial derivative ``2 W0_f``."""
+        return 2 * self.w0[f] if f in self.bending else 0
 
 
 class _Link:
@@ -369,9 +403,10 @@ class _Link:
 
     def c1_full(self, k: int, f: int) -> sp.Matrix:
         """``1/2 int rho (dr/ddelta_k)(dr/ddelta_f)^T`` (+ tip, + rotary part): C1_ikf, plus with
-        stiffening its part with G, which depends on delta."""
-        m = self.c1(k, f)
-        return m + self.shortening.c1(k, f) if self.shortening else m
+        stiffening its part with G, which depends on delta (recorded once by :meth:`inertia_sums`)."""
+        if not self.shortening:
+            return self.c1(k, f)
+        return self.c1_stiffened[(k, f)] if k <= f else self.c1_stiffened[(f, k)].T
 
     def c1(self, k: int, f: int) -> sp.Matrix:
         """C1_ikf (eq. 27) as a 4x4: one entry at (component k, component f); with absolute rotary
@@ -437,7 +472,7 @@ class _Link:
             if mode.component >= 0:
                 v[mode.component] += dk * self.param("C6_{i}_{k}", k)
         if self.shortening:
-            v[0] += self.shortening.gravity(self.shortening.kappa)
+            v[0] += self.shortening.gravity()
         return v
 
     def rbar_partial(self, f: int) -> sp.Matrix:
@@ -446,21 +481,26 @@ class _Link:
         if self.link.modes[f].component >= 0:
             v[self.link.modes[f].component] = self.param("C6_{i}_{k}", f)
         if self.shortening:
-            v[0] += self.shortening.gravity(self.shortening.partials(f))
+            v[0] += self.shortening.gravity_partial(f)
         return v
 
     def inertia_sums(self, rec: _Recorder):
-        """N_if (eq. 33), B5_i (eq. 25), B4_i (eq. 24) and N_dot_if = sum_k delta_dot_ik C1_ikf."""
+        """N_if (eq. 33), B5_i (eq. 25), B4_i (eq. 24) and N_dot_if = sum_k delta_dot_ik C1_ikf; with
+        stiffening C1_ikf depends on delta (recorded once, ``C1s``) and N_dot_if = 1/2 int rho r_dot
+        (dr/ddelta_f)^T is still sum_k delta_dot_ik C1_ikf, since r_dot = sum_k delta_dot_k dr/ddelta_k."""
         m = len(self.link.modes)
         n_mats, n_dot = [], []
         sh = self.shortening
+        if sh:
+            self.c1_stiffened = {(k, f): rec.matrix(f"C1s{self.i}_{k}_{f}", self.c1(k, f) + sh.c1(k, f))
+                                 for f in range(m) for k in range(f + 1)}
         linear = []
         for f in range(m):
             n = self.c2(f) + sum((self.delta[k] * self.c1(k, f) for k in range(m)), sp.zeros(4, 4))
             linear.append(n)
             n_mats.append(rec.matrix(f"N{self.i}_{f + 1}", n + sh.n(f) if sh else n))
-            nd = sum((self.delta_dot[k] * self.c1(k, f) for k in range(m)), sp.zeros(4, 4))
-            n_dot.append(rec.matrix(f"Nd{self.i}_{f + 1}", nd + sh.n_dot(f) if sh else nd))
+            nd = sum((self.delta_dot[k] * self.c1_full(k, f) for k in range(m)), sp.zeros(4, 4))
+            n_dot.append(rec.matrix(f"Nd{self.i}_{f + 1}", nd))
         b5 = self.c3() + sum((dj * (nj + self.c2(j).T) for j, (dj, nj) in enumerate(zip(self.delta, linear))),
                              sp.zeros(4, 4))
         if sh:
