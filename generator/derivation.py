@@ -558,6 +558,7 @@ class _Derivator:
             self.coords += [_Coordinate(first + f, h, f) for f in range(len(link.modes))]
         self.gravity_base = sp.Matrix([self.params("gx"), self.params("gy"), self.params("gz"), 0])
         self.springs = {}   # link number -> the recorded torque of its elastic joint
+        self.frame_grams = {}   # (X, h, r, c) -> (X_h^T T_h)_rc, see frame_trace
 
     # -- Step 1 ---------------------------------------------------------------------------------------
     def transforms(self):
@@ -710,14 +711,27 @@ class _Derivator:
     def own_link_terms(self, s: _Coordinate) -> sp.Expr:
         """Eq. 67's terms of link h's own deformation: inertia, gravity, stiffness and damping."""
         h, f, lk = s.link, s.mode, self.links[s.link - 1]
-        inertial = self.Tddv[h] * self.N[h][f] + 2 * self.Td[h] * self.Nd[h][f]
+        inertial = self.frame_trace("Tddv", h, self.N[h][f]) + 2 * self.frame_trace("Td", h, self.Nd[h][f])
         if lk.shortening:
-            inertial += self.T[h] * lk.shortening.bv_mode(f)
+            inertial += self.frame_trace("T", h, lk.shortening.bv_mode(f))
         c6 = lk.rbar_partial(f)
         elastic = sum(lk.delta[k] * lk.pair("K_{i}_{k}_{j}", k, f)
                       + lk.delta_dot[k] * lk.pair("D_{i}_{k}_{j}", k, f) for k in range(len(lk.delta)))
-        return (-2 * _trace_product_t(inertial, self.T[h]) + (self.gravity.T * self.T[h] * c6)[0, 0]
-                - elastic)
+        return -2 * inertial + (self.gravity.T * self.T[h] * c6)[0, 0] - elastic
+
+    def frame_trace(self, name: str, h: int, psi: sp.Matrix) -> sp.Expr:
+        """``Tr(X_h psi T_h^T) = sum_rc psi_rc (X_h^T T_h)_rc`` for X = T, Td or Tddv (``name``) and a
+        pseudo-inertia psi of link h: the entries of X_h^T T_h are recorded once per link and shared by
+        every mode's terms, instead of one 4x4 product per term."""
+        x, t = getattr(self, name)[h], self.T[h]
+        total = 0
+        for r, c in ((r, c) for r in range(4) for c in range(4) if psi[r, c] != 0):
+            key = (name, h, r, c)
+            if key not in self.frame_grams:
+                self.frame_grams[key] = self.rec.scalar(
+                    f"K{name}{h}_{r}{c}", sp.Add(*[x[a, r] * t[a, c] for a in range(4)]))
+            total += psi[r, c] * self.frame_grams[key]
+        return total
 
     def right_hand_side(self):
         re = []
@@ -746,7 +760,7 @@ class _Derivator:
                 value += 2 * _trace_product_t(self.dT[c.link][a.index], self.TN[c.link][c.mode])
         if s.mode is not None and t.mode is not None and s.link == t.link:
             lk, h = self.links[s.link - 1], s.link
-            value += 2 * _trace_product_t(self.T[h] * lk.c1_full(t.mode, s.mode), self.T[h]) + 2 * lk.c4(t.mode, s.mode)
+            value += 2 * self.frame_trace("T", h, lk.c1_full(t.mode, s.mode)) + 2 * lk.c4(t.mode, s.mode)
         return value
 
     def inertia(self):
