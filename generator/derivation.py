@@ -98,6 +98,8 @@ class _Recorder:
         expr = sp.sympify(expr)
         if expr.is_Number or expr.is_Symbol or (-expr).is_Symbol:
             return expr
+        if all(term.could_extract_minus_sign() for term in sp.Add.make_args(expr)):
+            return -self.scalar(name, -expr)   # its uses subtract it instead of negating every term
         symbol = sp.Symbol(name, real=True)
         self.assignments.append((symbol, expr))
         return symbol
