@@ -29,13 +29,18 @@ Steps (the paper's Section "Algorithm for forming dynamic model"):
   6. composite pseudo-inertias F_j = B5_j + (E_j A_{j+1}) F_{j+1} (E_j A_{j+1})^T          [59-61]
   7. I_ss' = 2 Tr(dT_b/dx_s F_b dT_b/dx_s'^T) with b the first frame both move, plus the link's own
      deformation terms 2 Tr(dT_h/dx_s N_hk T_h^T) and 2 Tr(T_h C1_hkf T_h^T) (+ 2 C4_hkf, "paper").
-Step 7 is the paper's expressions (I) and (II) with the sums of eqs. 59-61 carried by F_b.
+Step 7 is the paper's expressions (I) and (II) with the sums of eqs. 59-61 carried by F_b. The
+link's own terms Tr(X_h psi T_h^T) (X = T, T_dot, T_ddot_v) are sums of psi_rc (X_h^T T_h)_rc over the
+entries of X_h^T T_h, recorded once per link (``frame_trace``).
 Geometric stiffening (docs/model.md, "Geometric stiffening"): a point of link i is at
 r = eta_hat + sum_j delta_j r_j + u(eta) e_x, u = -1/2 sum_kj delta_k delta_j G_kj(eta) exactly, so
 r is quadratic in delta: E_i gains u(l) e_x, dE_i/ddelta_f = M_if + du(l)/ddelta_f e_x (replacing
 M_if in the Jacobians), T_hat_ddot_v,i gains T_i E_ddot_v,i with E_ddot_v,i = u_ddot_v(l) e_x, and
 B5, N_f, N_dot_f, the own-link C1_kf and rbar gain the integrals of rho G (``_Shortening``), plus
 Bv = 1/2 int rho r r_ddot_v^T in Q_j and 1/2 int rho (dr/ddelta_f) r_ddot_v^T in the row of delta_f.
+These are kept as scalars in mode space, the moments of w_f = du/ddelta_f, so that the cubic and
+quartic terms are never expanded into every matrix entry, and N_dot_f = sum_k delta_dot_k C1_kf(delta)
+reuses the delta-dependent C1 (r_dot = sum_k delta_dot_k dr/ddelta_k).
 Drives (docs/model.md, "Drives"): the rotors add their terms to I and Re from T_i, T_dot_i,
 T_ddot_v,i and dT_i/dx_s (``rotors``); the joint rows get the saturated torque minus the friction.
 An elastic joint i has a motor angle m_i (right after q_i) that moves no frame: the rotor spins at
@@ -724,16 +729,23 @@ class _Derivator:
     def frame_trace(self, name: str, h: int, psi: sp.Matrix) -> sp.Expr:
         """``Tr(X_h psi T_h^T) = sum_rc psi_rc (X_h^T T_h)_rc`` for X = T, Td or Tddv (``name``) and a
         pseudo-inertia psi of link h: the entries of X_h^T T_h are recorded once per link and shared by
-        every mode's terms, instead of one 4x4 product per term."""
-        x, t = getattr(self, name)[h], self.T[h]
-        total = 0
+        every mode's terms, instead of one 4x4 product per term; T_h^T T_h is symmetric, so its
+        (r, c) and (c, r) terms share one product."""
+        symmetric = name == "T"
+        terms = {}
         for r, c in ((r, c) for r in range(4) for c in range(4) if psi[r, c] != 0):
-            key = (name, h, r, c)
-            if key not in self.frame_grams:
-                self.frame_grams[key] = self.rec.scalar(
-                    f"K{name}{h}_{r}{c}", sp.Add(*[x[a, r] * t[a, c] for a in range(4)]))
-            total += psi[r, c] * self.frame_grams[key]
-        return total
+            key = (min(r, c), max(r, c)) if symmetric else (r, c)
+            terms[key] = terms.get(key, 0) + psi[r, c]
+        return sp.Add(*[value * self.frame_gram(name, h, *key) for key, value in terms.items()])
+
+    def frame_gram(self, name: str, h: int, r: int, c: int) -> sp.Expr:
+        """``(X_h^T T_h)_rc``, recorded once."""
+        key = (name, h, r, c)
+        if key not in self.frame_grams:
+            x, t = getattr(self, name)[h], self.T[h]
+            self.frame_grams[key] = self.rec.scalar(f"K{name}{h}_{r}{c}",
+                                                    sp.Add(*[x[a, r] * t[a, c] for a in range(4)]))
+        return self.frame_grams[key]
 
     def right_hand_side(self):
         re = []
