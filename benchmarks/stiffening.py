@@ -6,14 +6,18 @@ process, the runs taking turns: the operations of the generated routines, the ac
 state in one C batch of 20,000 random states (:func:`generation.random_states`), and the paper's
 1.2 s manoeuvre with the compiled DOP853 (rtol 1e-8). Times are CPU seconds of this process
 (``time.process_time``), the fastest and the median of 15 turns: on a machine shared with other jobs
-wall times mostly measure the waits.
-Run: ``.venv/bin/python benchmarks/stiffening.py``
+wall times mostly measure the waits. ``--baseline DIR ...`` adds models built earlier (build
+directories, e.g. by an older generator, loaded with :func:`flexarm.load`) to the same turns, so that
+a change of the generator is measured before and after in one run.
+Run: ``.venv/bin/python benchmarks/stiffening.py [--baseline build/old/paper_2link-... ...]``
 """
 from __future__ import annotations
 
+import argparse
 import statistics
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import flexarm
 from flexarm import experiment
@@ -23,11 +27,14 @@ STATES = 20_000
 TURNS = 15
 
 
-def models() -> dict:
-    """The default arm without and with stiffening, built (or loaded from the build cache)."""
+def models(baselines=()) -> dict:
+    """The default arm without and with stiffening, built (or loaded from the build cache), and the
+    models of the ``baselines`` build directories, named "baseline <directory name>"."""
     paper = flexarm.default_robot()
     stiffened = replace(paper, geometric_stiffening=True, name=f"{paper.name}-stiffened")
-    return {"paper's model": flexarm.build(paper), "stiffened": flexarm.build(stiffened)}
+    built = {"paper's model": flexarm.build(paper), "stiffened": flexarm.build(stiffened)}
+    built.update({f"baseline {Path(directory).name}": flexarm.load(directory) for directory in baselines})
+    return built
 
 
 def cpu_times(runs: dict) -> dict:
@@ -42,7 +49,10 @@ def cpu_times(runs: dict) -> dict:
 
 
 def main() -> None:
-    built, table = models(), experiment.paper_torque()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline", nargs="+", default=(), metavar="DIR",
+                        help="build directories of earlier builds of the default arm to time in the same turns")
+    built, table = models(parser.parse_args().baseline), experiment.paper_torque()
     states = random_states(built["paper's model"], STATES)
     runs = {}
     for name, model in built.items():
