@@ -93,6 +93,11 @@ class Derivation:
     outputs: dict
 
 
+def _all_negative(expr: sp.Expr) -> bool:
+    """Every term of the sum ``expr`` carries a minus sign."""
+    return all(term.could_extract_minus_sign() for term in sp.Add.make_args(expr))
+
+
 class _Recorder:
     """Collects named intermediate quantities so that no expression is ever expanded."""
 
@@ -103,7 +108,7 @@ class _Recorder:
         expr = sp.sympify(expr)
         if expr.is_Number or expr.is_Symbol or (-expr).is_Symbol:
             return expr
-        if all(term.could_extract_minus_sign() for term in sp.Add.make_args(expr)):
+        if _all_negative(expr) and not _all_negative(-expr):
             return -self.scalar(name, -expr)   # its uses subtract it instead of negating every term
         symbol = sp.Symbol(name, real=True)
         self.assignments.append((symbol, expr))

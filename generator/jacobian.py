@@ -68,10 +68,11 @@ class _Tangents:
 
     def define(self, name: str, expr: sp.Expr) -> sp.Expr:
         """A new intermediate ``name = expr`` (or ``expr`` itself if trivial), with its derivatives."""
-        symbol = self.rec.scalar(name, expr)
-        if symbol.is_Symbol and symbol not in self.of:
-            self.assign(symbol, expr)
-        return symbol
+        recorded = len(self.rec.assignments)
+        value = self.rec.scalar(name, expr)
+        for symbol, definition in self.rec.assignments[recorded:]:   # the recorder may store -expr
+            self.assign(symbol, definition)
+        return value
 
     def column(self, expr: sp.Expr, variables) -> list[sp.Expr]:
         """d expr/dv for each of ``variables``, zeros included."""
