@@ -93,7 +93,9 @@ def test_frame_velocities_are_the_rates_of_the_poses(flexible_robot, built_model
 def test_poses_have_the_tip_positions(flexible_robot, built_model, rng):
     """The translation of every tip frame is the tip position; the rotation is orthonormal but for
     terms of second order in the deflections (its block is linear in each link's deflections):
-    halving them quarters the defect of R^T R."""
+    halving them quarters the defect of R^T R. With geometric stiffening the tip frames turn by the
+    rotation to second order, 1 + Theta + 1/2 Theta^2, whose R^T R = 1 + 1/4 Theta^4: halving the
+    deflections divides the defect by 16."""
     model = built_model(flexible_robot)
     x, _ = random_state(flexible_robot, rng, deflection=1e-3)
     poses = model.frame_poses(x)
@@ -105,7 +107,8 @@ def test_poses_have_the_tip_positions(flexible_robot, built_model, rng):
     def defect(scale):
         rotations = model.frame_poses(np.where(modes, scale * x, x))[:, :3, :3]
         return np.abs(rotations.transpose(0, 2, 1) @ rotations - np.eye(3)).max()
-    assert 3.9 < defect(1.0) / defect(0.5) < 4.1
+    order = 4 if model.structure.geometric_stiffening else 2
+    assert 0.975 * 2 ** order < defect(1.0) / defect(0.5) < 1.025 * 2 ** order
 
 
 @pytest.fixture(params=["spatial_rigid_4link", "default_rigid_2link"])
