@@ -223,17 +223,21 @@ class Model:
         return (f"inertia matrix not positive definite or not finite (pivot {pivot}, row "
                 f"{self.coordinates[pivot - 1]})" + (f": {bad}" if bad else ""))
 
-    def accel_batch(self, x, xd, tau) -> np.ndarray:
+    def accel_batch(self, x, xd, tau, lanes: int = 1) -> np.ndarray:
         """Accelerations of N states in one C call; x, xd shape (N, ndof), tau shape (N, n_links).
+        ``lanes`` 4 or 2: evaluated W states at once in SIMD lanes (``<prefix>w<W>_accel_batch``), the
+        same values; 1: state by state.
 
         Raises ModelEvaluationError naming the first state that fails; no partial output."""
+        if lanes not in (1, 2, 4):
+            raise ValueError(f"lanes must be 1, 2 or 4, got {lanes!r}")
         x, xd = _as_rows(x, self.ndof, "x"), _as_rows(xd, self.ndof, "xd")
         tau = _as_rows(tau, self.n_links, "tau")
         if not len(x) == len(xd) == len(tau):
             raise ValueError(f"x, xd and tau must have the same number of rows, got {len(x)}, {len(xd)}, "
                              f"{len(tau)}")
         out = np.empty_like(x)
-        failed = self.c_symbol("accel_batch")(len(x), self._ptr(x), self._ptr(xd), self._ptr(tau),
+        failed = self.c_symbol("accel_batch" if lanes == 1 else f"w{lanes}_accel_batch")(len(x), self._ptr(x), self._ptr(xd), self._ptr(tau),
                                               self._p_ptr, self._ptr(out))
         if failed:
             row = failed - 1            # the batch says which state; its status tells why
