@@ -95,7 +95,7 @@ def simulate_compiled(model, torque, t_final, *, x0=None, xd0=None, method=None,
 def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=None, xd0s=None,
                    method=None, t_eval=None, output_rate=None, rtol=None, atol=None, max_step=None,
                    min_step=None, max_steps=None, h=None, step_control=None, threads=None,
-                   on_failure="raise"):
+                   on_failure="raise", lanes=None):
     """Many compiled simulations of one model's code, each with its own parameters, start and torques.
 
     Parameters
@@ -121,6 +121,13 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
     on_failure : {"raise", "return"}
         "raise": a failed run raises its SimulationError (the message names the run); "return":
         the list holds the SimulationError (with its partial result) in place of that run's result.
+    lanes : {None, 1, 2, 4}
+        Runs integrated together in SIMD lanes (the ensemble integrator): groups of this many
+        consecutive runs whose tables (or controllers) share their knot (break) times advance
+        together, each stage evaluating the group's accelerations at once. RK4 gives every run's
+        scalar result bit for bit; DOPRI5 and DOP853 take one step size per group (its largest
+        error decides), each run within its tolerance of the scalar one. None (the default): the
+        widest this CPU runs natively (4 with AVX2, else 2); 1: each run alone (the scalar code).
 
     Returns
     -------
@@ -134,7 +141,8 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
                             output_rate=output_rate, rtol=rtol, atol=atol, max_step=max_step,
                             min_step=min_step, max_steps=max_steps, h=h, step_control=step_control)
     threads = _thread_count(threads, on_failure)
-    return _batch(model, parameters, torques, y0, options, threads, on_failure, named_runs=n > 1)
+    return _batch(model, parameters, torques, y0, options, threads, on_failure, named_runs=n > 1,
+                  lanes=_lane_count(model, lanes))
 
 
 def run(model, torque, y0, options, prescription=None):
@@ -219,9 +227,24 @@ def control_torque(model, controller, t, x, xd):
     return tau
 
 
-def _batch(model, parameters, torques, y0, options, threads, on_failure, named_runs):
-    """Run the batch in C; each run's SimulationResult or SimulationError."""
+def _lane_count(model, lanes):
+    """The checked number of lanes of a batch: `lanes`, or None: the CPU's widest (1 when the
+    extension predates the ensembles)."""
+    if lanes is not None and lanes not in (1, 2, 4):
+        raise ValueError(f"lanes must be None, 1, 2 or 4, got {lanes!r}")
+    if not hasattr(model.lib, model.c_prefix + "lane_width"):
+        if lanes not in (None, 1):
+            raise ValueError(f"lanes = {lanes}: this model's extension was built without the ensemble "
+                             f"integrator; rebuild it")
+        return 1
+    return int(model.c_symbol("lane_width")()) if lanes is None else lanes
+
+
+def _batch(model, parameters, torques, y0, options, threads, on_failure, named_runs, lanes=1):
+    """Run the batch in C, in groups of `lanes` runs; each run's SimulationResult or SimulationError."""
     n = len(parameters)
+    order = _group_order(parameters, torques, y0) if lanes > 1 else np.arange(n)
+    parameters, y0, torques = parameters[order], y0[order], [torques[k] for k in order]
     c_options = _COptions(model, options)
     knots = _knot_arrays([t if isinstance(t, TorqueTable) else None for t in torques], model.n_links)
     controls = _CControls(model, torques)
@@ -229,9 +252,24 @@ def _batch(model, parameters, torques, y0, options, threads, on_failure, named_r
     reports = model.ffi.new(f"{model.c_prefix}sim_report[]", n)
     rtol, atol = (_per_component(value, y0.shape[1]) for value in (options.rtol, options.atol))
     _run_slices(model, (parameters, y0, *knots, rtol, atol, samples), controls.array, c_options.struct,
-                reports, min(threads, n))
-    return [_outcome(model, s if named_runs else None, reports[s], samples[s], options, on_failure)
-            for s in range(n)]
+                reports, min(threads, n), lanes)
+    position = np.argsort(order)
+    return [_outcome(model, s if named_runs else None, reports[position[s]], samples[position[s]], options,
+                     on_failure) for s in range(n)]
+
+
+def _group_order(parameters, torques, y0):
+    """The order in which the runs of a batch fill the lanes: runs whose torques share their knot
+    (break) times together, and among them by parameters, then initial state (lexicographically),
+    so that the runs of a group are alike and so are their steps (the paper's batch with the motor
+    mass over ±20 %: DOP853's groups take 10 % more steps than the runs alone in a random order,
+    0.6 % fewer in this one)."""
+    def key(k):
+        torque = torques[k]
+        times = torque.times if isinstance(torque, TorqueTable) else torque.breaks
+        return isinstance(torque, TorqueTable), np.asarray(times, dtype=float).tobytes(), tuple(parameters[k]), \
+            tuple(y0[k])
+    return np.array(sorted(range(len(parameters)), key=key), dtype=int)
 
 
 class _COptions:
@@ -288,25 +326,30 @@ class _CControls:
         return pointer
 
 
-def _run_slices(model, arrays, controls, c_options, reports, threads):
-    """Run the batch as `threads` contiguous slices, each by one C call in its own thread."""
-    bounds = np.linspace(0, len(arrays[0]), threads + 1).astype(int)
+def _run_slices(model, arrays, controls, c_options, reports, threads, lanes=1):
+    """Run the batch as `threads` contiguous slices, each by one C call in its own thread; the
+    slices start at multiples of `lanes`, so that only the last one has a short group."""
+    n = len(arrays[0])
+    bounds = np.minimum(lanes * np.linspace(0, -(-n // lanes), threads + 1).astype(int), n)
     if threads == 1:                    # starting a thread costs more than a short simulation
-        _run_slice(model, 0, bounds[1], arrays, controls, c_options, reports)
+        _run_slice(model, 0, n, arrays, controls, c_options, reports, lanes)
         return
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        list(pool.map(lambda a, b: _run_slice(model, a, b, arrays, controls, c_options, reports),
+        list(pool.map(lambda a, b: _run_slice(model, a, b, arrays, controls, c_options, reports, lanes),
                       bounds[:-1], bounds[1:]))
 
 
-def _run_slice(model, start, stop, arrays, controls, c_options, reports):
-    """Run the simulations start .. stop-1 of the batch in one C call (the GIL is released)."""
+def _run_slice(model, start, stop, arrays, controls, c_options, reports, lanes=1):
+    """Run the simulations start .. stop-1 of the batch in one C call (the GIL is released), in
+    groups of `lanes` (1: one by one)."""
     parameters, y0, offsets, knot_times, knot_values, zoh, rtol, atol, samples = arrays
     ffi = model.ffi
 
     def ptr(rows, row):                 # the first double of rows[row], for a C array of rows
         return ffi.from_buffer("double[]", rows) + row * rows[0].size
-    model.c_symbol("simulate_batch")(
+    if stop <= start:
+        return
+    model.c_symbol("simulate_batch" if lanes == 1 else f"simulate_batch_w{lanes}")(
         int(stop - start), ptr(parameters, start), ptr(y0, start),
         ffi.from_buffer("int[]", offsets) + start, ffi.from_buffer("double[]", knot_times),
         ffi.from_buffer("double[]", knot_values), ffi.from_buffer("int[]", zoh) + start,
