@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 import compiled_simulation
+import ensemble
 import flexarm
 import generation
 import pydy_chain
@@ -55,11 +56,11 @@ PYDY_REPORTED_10_LINKS_S = 82.5
 SETTINGS = {   # full run, --quick run
     "full": {"links": range(1, 7), "modes": range(1, 7), "rigid": (2, 6, 10), "spatial": True,
              "repeat": 7, "calls": 2000, "states": 10000, "sim_repeat": 21, "scipy_repeat": 5,
-             "batch_runs": 1000, "exudyn_repeat": 3,
+             "batch_runs": 1000, "exudyn_repeat": 3, "ensemble_rounds": 3,
              "sweep": {"runs": 1000, "chunk": 25, "overhead_tasks": 100}},
     "quick": {"links": range(1, 3), "modes": range(1, 4), "rigid": (2,), "spatial": False,
               "repeat": 3, "calls": 500, "states": 2000, "sim_repeat": 5, "scipy_repeat": 2,
-              "batch_runs": 40, "exudyn_repeat": 1,
+              "batch_runs": 40, "exudyn_repeat": 1, "ensemble_rounds": 1,
               "sweep": {"runs": 40, "chunk": 5, "overhead_tasks": 10}},
 }
 
@@ -439,7 +440,8 @@ def simulation_section(settings: dict, build_dir: Path) -> dict:
                                          native)
     batch = compiled_simulation.batch(model, settings["batch_runs"], PAPER_TORQUE)
     batch["machine_speedup"] = machine_speedup()
-    return {"manoeuvre": rows, "batch": batch, "exudyn": exudyn_comparison(settings, build_dir)}
+    lanes = ensemble.section(model, settings["batch_runs"], settings["ensemble_rounds"])
+    return {"manoeuvre": rows, "batch": batch, "ensemble": lanes, "exudyn": exudyn_comparison(settings, build_dir)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -532,7 +534,18 @@ def simulation_targets(simulation: dict) -> list[dict]:
             target(f"batch of {batch['runs']} runs scales with the cores (speed-up >= 0.8 x {cores})",
                    f"1 thread {wall[1]:.2f} s, {cores} threads {wall[cores]:.2f} s (the machine's own speed-up "
                    f"for sha256 right after: {batch['machine_speedup']:.2f})", speedup,
-                   f"1 thread / {cores} threads", speedup >= 0.8 * cores)]
+                   f"1 thread / {cores} threads", speedup >= 0.8 * cores),
+            ensemble_target(simulation["ensemble"])]
+
+
+def ensemble_target(lanes: dict) -> dict:
+    """The batch in SIMD lanes >= 3x as fast as each run alone on the same threads (CPU time)."""
+    b = lanes["batch"]
+    alone, grouped = b["rows"].values()
+    return target(f"batch of {b['runs']} paper manoeuvres: ensemble (SIMD lanes) >= 3x simulate_batch with each "
+                  f"run alone, {b['threads']} threads", f"CPU {alone['cpu_s']:.2f} s / {grouped['cpu_s']:.2f} s, wall "
+                  f"{alone['wall_s']:.2f} s / {grouped['wall_s']:.2f} s", b["cpu_ratio"],
+                  "alone / ensemble (CPU time)", b["cpu_ratio"] >= 3.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -630,7 +643,8 @@ def simulation_markdown(simulation: dict) -> str:
                    f"cores. The {cores}-thread run got {used:.2f} cores' worth of CPU time per wall second "
                    f"(load average at the batch's start: {load}; other processes share this machine). Control "
                    f"measured right after: the machine's own speed-up on {cores} threads for a C routine that "
-                   f"releases the GIL (sha256) was {batch['machine_speedup']:.2f}.")
+                   f"releases the GIL (sha256) was {batch['machine_speedup']:.2f}.") + \
+        "\n\nEnsembles in SIMD lanes (benchmarks/ensemble.py):\n\n" + ensemble.markdown(simulation["ensemble"])
 
 
 def exudyn_table_rows(exu: dict, compiled: float) -> list[list]:

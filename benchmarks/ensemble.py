@@ -3,12 +3,12 @@
 1. Per state: ``model.accel_batch`` state by state (the scalar code) against the same batch in lanes
    of 4 (AVX2) and 2 (SSE2), CPU time, the variants taking turns (medians over the rounds), and their
    largest difference.
-2. A batch of paper manoeuvres (experiment.paper_torque over 1.2 s, link 1's motor mass spread over
-   ±20 %, DOP853 at rtol 1e-8, atol 1e-10, as ``compiled_simulation.batch``): ``simulate_batch``
-   with ``lanes=1`` (each run alone, today's batch) against the ensemble (``lanes=None``: the CPU's
-   widest) on the same threads, in turns; wall and CPU time, the steps and accelerations of all
-   runs, and the largest difference of the ensemble's runs from the scalar ones (each coordinate
-   relative to its largest value).
+2. A batch of paper manoeuvres on the default arm (experiment.paper_torque over 1.2 s, link 1's
+   motor mass spread over ±20 %, DOP853 at rtol 1e-8, atol 1e-10, as ``compiled_simulation.batch``):
+   ``simulate_batch`` with ``lanes=1`` (each run alone, today's batch) against the ensemble
+   (``lanes=None``: the CPU's widest) on the same threads, in turns; wall and CPU time, the steps
+   and accelerations of all runs, and the largest difference of the ensemble's runs from the scalar
+   ones (each coordinate relative to its largest value).
 
 Run: ``.venv/bin/python benchmarks/ensemble.py [--runs 1000] [--rounds 3] [--json out.json]``
 """
@@ -46,7 +46,8 @@ def cpu_medians(runs: dict, rounds: int) -> dict:
 
 
 def accel_per_state(model, n_states: int = 4000, calls: int = 50, rounds: int = 7) -> dict:
-    """CPU µs per state of accel_batch with lanes 1, 2, 4 (random states; turns, medians)."""
+    """CPU µs per state of accel_batch with lanes 1, 2, 4 (random states; turns, medians): the
+    vector extensions' code, SoA packing of the states included."""
     rng = np.random.default_rng(3)
     joints = np.isin(np.arange(model.ndof), model.joint_indices)
     x = rng.uniform(-np.pi, np.pi, (n_states, model.ndof)) * np.where(joints, 1.0, 0.01)
@@ -106,7 +107,8 @@ def section(model, runs: int, rounds: int = 3) -> dict:
 def markdown(result: dict) -> str:
     accel, b = result["accel"], result["batch"]
     scalar = accel["lanes 1"]["cpu_us_per_state"]
-    lines = ["| acceleration of the paper arm | CPU µs/state | × scalar | max abs. difference |", "|---|---|---|---|"]
+    lines = ["| acceleration of the default arm | CPU µs/state | × scalar | max abs. difference |",
+             "|---|---|---|---|"]
     lines += [f"| accel_batch, {name} | {row['cpu_us_per_state']:.3f} | {scalar / row['cpu_us_per_state']:.2f} "
               f"| {row['max_abs_difference']:.1e} |" for name, row in accel.items()]
     lines += ["", f"| batch of {b['runs']} paper manoeuvres, {b['threads']} threads | wall s | CPU s | steps | "
@@ -127,7 +129,7 @@ def main() -> None:
     parser.add_argument("--build-dir", default="build/bench")
     parser.add_argument("--json")
     args = parser.parse_args()
-    model = flexarm.build(experiment.paper_robot(), build_dir=args.build_dir)
+    model = flexarm.build(build_dir=args.build_dir)          # the default arm, as bench.py's simulations
     result = section(model, args.runs, args.rounds)
     print(markdown(result))
     if args.json:

@@ -167,19 +167,17 @@ def _lane_function_lines() -> str:
 
 
 def wide_sources(prefix: str, routine: Routine, fields: dict, statements_per_part: int):
-    """The internal header and one translation unit per width of :data:`WIDTHS` for the dynamics
-    routine `routine`; `fields` are the printer's template fields (names, ndof, header)."""
+    """One translation unit per width of :data:`WIDTHS` for the dynamics routine `routine`;
+    `fields` are the printer's template fields (names, ndof, the wide declarations)."""
     template = fields["template"]
-    header_name = prefix + "wide.h"
-    header = template("wide.h.tmpl").substitute(fields)
     ndof = fields["ndof"]
     sources = []
     for width in WIDTHS:
         lanes = lane_prefix(prefix, width)
         ldlt = wide_ldlt(lanes, ndof) if ndof <= STRAIGHT_LINE_MAX else wide_ldlt_loops(lanes)
         text = template("wide.c.tmpl").substitute(
-            fields, width=width, avx2=int(width == 4), wide_header=header_name, lanes=lanes,
+            fields, width=width, avx2=int(width == 4), lanes=lanes,
             negative_zeros=", ".join(["-0.0"] * width), lane_functions=_lane_function_lines(),
             dynamics=wide_dynamics(lanes, routine, statements_per_part), ldlt=ldlt)
         sources.append((f"{prefix}wide{width}.c", text))
-    return (header_name, header), sources
+    return sources

@@ -504,7 +504,7 @@ def run_chunk(chunk):
         batch = simulate_batch(model, parameters, [_made(chunk.torques[k], model, chunk.robots[k]) for k in good],
                                chunk.t_final, x0s=[chunk.y0[k, :n] for k in good],
                                xd0s=[chunk.y0[k, n:] for k in good], threads=1, on_failure="return",
-                               **chunk.options)
+                               lanes=1, **chunk.options)   # alone: a result independent of its chunk
         results = dict(zip(good, batch))
     rows = []
     for k, torque in enumerate(chunk.torques):
