@@ -2,7 +2,8 @@
 
 1. Per state: ``model.accel_batch`` state by state (the scalar code) against the same batch in lanes
    of 4 (AVX2) and 2 (SSE2), CPU time, the variants taking turns (medians over the rounds), and their
-   largest difference.
+   largest difference; and the W = 4 code as printed (GCC/Clang vector extensions) against the same
+   statements as plain loops over the lanes that gcc vectorises (:func:`lane_loops`).
 2. A batch of paper manoeuvres on the default arm (experiment.paper_torque over 1.2 s, link 1's
    motor mass spread over ±20 %, DOP853 at rtol 1e-8, atol 1e-10, as ``compiled_simulation.batch``):
    ``simulate_batch`` with ``lanes=1`` (each run alone, today's batch) against the ensemble
@@ -15,16 +16,22 @@ Run: ``.venv/bin/python benchmarks/ensemble.py [--runs 1000] [--rounds 3] [--jso
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import os
+import re
 import statistics
+import subprocess
+import tempfile
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
 import flexarm
 from flexarm import experiment
+from flexarm.compile import CompilerOptions, compiler_command
 from flexarm.compiled_integrator import simulate_batch
 from flexarm.parameters import parameter_values
 
@@ -60,6 +67,72 @@ def accel_per_state(model, n_states: int = 4000, calls: int = 50, rounds: int = 
                                "max_abs_difference": float(np.abs(model.accel_batch(x, xd, tau, lanes=lanes)
                                                                   - scalar).max())}
             for lanes in runs}
+
+
+DRIVER = r"""
+#include <string.h>
+/* reps evaluations of w4_accel on one group: in = x, xd [NDOF*W], tau [NLINKS*W], p [NPARAMS]
+ * (structure of arrays), out = xdd [NDOF*W]; the first lane's status. */
+int flexarm_bench(int reps, const double *in, double *out)
+{
+    VD x[NDOF], xd[NDOF], tau[%(prefix)sNLINKS], p[%(prefix)sNPARAMS], xdd[NDOF];
+    VL status;
+    memcpy(x, in, sizeof(x));
+    memcpy(xd, in + NDOF * W, sizeof(xd));
+    memcpy(tau, in + 2 * NDOF * W, sizeof(tau));
+    for (int k = 0; k < %(prefix)sNPARAMS; ++k)
+        p[k] = SPLAT(in[(2 * NDOF + %(prefix)sNLINKS) * W + k]);
+    for (int r = 0; r < reps; ++r) {
+        %(prefix)sw4_accel(x, xd, tau, p, xdd, &status);
+        __asm__ volatile("" ::: "memory");
+    }
+    memcpy(out, xdd, sizeof(xdd));
+    return (int)status[0];
+}
+"""
+
+
+def lane_loops(text: str, prefix: str) -> str:
+    """The W = 4 translation unit with its dynamics as plain loops over the lanes: each part's body
+    one loop ``for l < W`` of the scalar statements on lane l (doubles, libm), for gcc to vectorise."""
+    head, _, rest = text.partition(f"static void {prefix}w4_gen_dynamics_part0")
+    rest = f"static void {prefix}w4_gen_dynamics_part0" + rest
+    body_end = rest.index(f"void {prefix}w4_gen_dynamics(")
+    parts, tail = rest[:body_end], rest[body_end:]
+    parts = re.sub(r"\b(x|xd|tau|p|w|I|Re)\[(\d+)\]", r"\1[\2][l]", parts)
+    parts = parts.replace("\n    const VD ", "\n    const double ").replace("SPLAT(", "(")
+    parts = re.sub(r"\blane_(\w+)\(", r"\1(", parts)
+    parts = parts.replace(")\n{\n", ")\n{\n    for (int l = 0; l < W; ++l) {\n").replace("\n}\n", "\n    }\n}\n")
+    return head + parts + tail
+
+
+def printing_variants(model, reps: int = 20000, rounds: int = 7) -> dict:
+    """CPU µs per state of the W = 4 dynamics + solve as printed (vector extensions) against the
+    same statements as plain loops over the lanes, each compiled alone with the project's flags,
+    one group of 4 states evaluated `reps` times per round, in turns; and whether they agree."""
+    prefix = model.c_prefix
+    text = (model.info.directory / f"{prefix}wide4.c").read_text()
+    rng = np.random.default_rng(4)
+    n_in = (2 * model.ndof + model.n_links) * 4
+    inputs = np.concatenate([rng.uniform(-0.5, 0.5, n_in), model.parameters])
+    functions, outputs = {}, {}
+    with tempfile.TemporaryDirectory() as scratch:
+        for name, source in (("vector extensions", text), ("loops over the lanes", lane_loops(text, prefix))):
+            c_file, library = Path(scratch) / f"{len(functions)}.c", Path(scratch) / f"{len(functions)}.so"
+            c_file.write_text(source + DRIVER % {"prefix": prefix})
+            subprocess.run([*compiler_command(), *CompilerOptions().flags, f"-I{model.info.directory}", "-shared",
+                            str(c_file), "-o", str(library), "-lm"], check=True)
+            function = ctypes.CDLL(str(library)).flexarm_bench
+            function.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double)]
+            out = np.zeros(4 * model.ndof)
+            pointers = (inputs.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                        out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+            functions[name] = (lambda f=function, ptr=pointers: f(reps, *ptr))
+            outputs[name] = out
+        medians = cpu_medians(functions, rounds)
+    first, second = outputs.values()
+    return {name: {"cpu_us_per_state": medians[name]["cpu_s"] / reps / 4 * 1e6} for name in functions} | \
+        {"max_abs_difference": float(np.abs(first - second).max())}
 
 
 def paper_parameters(model, runs: int) -> list:
@@ -101,7 +174,8 @@ def batch(model, runs: int, rounds: int = 3, threads: int | None = None) -> dict
 
 
 def section(model, runs: int, rounds: int = 3) -> dict:
-    return {"accel": accel_per_state(model), "batch": batch(model, runs, rounds)}
+    return {"accel": accel_per_state(model), "printing": printing_variants(model),
+            "batch": batch(model, runs, rounds)}
 
 
 def markdown(result: dict) -> str:
@@ -111,6 +185,11 @@ def markdown(result: dict) -> str:
              "|---|---|---|---|"]
     lines += [f"| accel_batch, {name} | {row['cpu_us_per_state']:.3f} | {scalar / row['cpu_us_per_state']:.2f} "
               f"| {row['max_abs_difference']:.1e} |" for name, row in accel.items()]
+    printing = result["printing"]
+    vector, loops = (printing[name]["cpu_us_per_state"] for name in ("vector extensions", "loops over the lanes"))
+    lines += ["", f"W = 4 dynamics + solve, one group evaluated repeatedly: vector extensions {vector:.3f} µs per "
+              f"state, the same statements as plain loops over the lanes {loops:.3f} µs ({loops / vector:.2f}× "
+              f"slower; largest difference {printing['max_abs_difference']:.1e})."]
     lines += ["", f"| batch of {b['runs']} paper manoeuvres, {b['threads']} threads | wall s | CPU s | steps | "
               "accelerations | max rel. difference from lanes=1 |", "|---|---|---|---|---|---|"]
     lines += [f"| {name} | {row['wall_s']:.2f} | {row['cpu_s']:.2f} | {row['steps']} | {row['accelerations']} | "
