@@ -51,6 +51,40 @@ def _value(printer: ArrayPrinter, expr) -> str:
     return text if expr.free_symbols else f"SPLAT({text})"
 
 
+_LOCAL_CALL = re.compile(r"    const VD (\w+) = lane_(sin|cos)\((.*)\);")
+
+
+def _call_argument(text: str):
+    """The argument of a call from the text after its opening parenthesis (``a)``: ``a``), when the
+    call is the whole expression; else None."""
+    depth = 1
+    for position, character in enumerate(text):
+        depth += {"(": 1, ")": -1}.get(character, 0)
+        if depth == 0 and position < len(text) - 1:
+            return None
+    return text[:-1]
+
+
+def _paired_sincos(lines: list[str]) -> list[str]:
+    """`lines` with each pair of locals ``s = lane_sin(a)``, ``c = lane_cos(a)`` of one argument
+    computed by one ``lane_sincos``: one loop over the lanes calling sin and cos of the same
+    double, which gcc turns into glibc's sincos, as it does in the scalar code (glibc's sincos
+    gives sin's and cos's values, so the lanes stay equal to the scalar code)."""
+    calls = {}
+    for number, line in enumerate(lines):
+        match = _LOCAL_CALL.fullmatch(line)
+        argument = match and _call_argument(match.group(3) + ")")
+        if argument:
+            calls.setdefault(argument, {}).setdefault(match.group(2), (number, match.group(1)))
+    out = list(lines)
+    for argument, found in calls.items():
+        if len(found) == 2:
+            (first, sine), (second, cosine) = found["sin"], found["cos"]
+            out[min(first, second)] = f"    VD {sine}, {cosine};\n    lane_sincos({argument}, &{sine}, &{cosine});"
+            out[max(first, second)] = None
+    return [line for line in out if line is not None]
+
+
 def _signature(name: str, routine: Routine, part: bool) -> str:
     args = [f"const VD *restrict {a}" for a in routine.inputs]
     if part:
@@ -78,7 +112,7 @@ def wide_dynamics(prefix: str, routine: Routine, statements_per_part: int) -> st
             else:
                 lines.append(f"    const VD {printer.doprint(symbol)} = {_value(printer, value)};")
         name = f"{prefix}gen_dynamics_part{number}"
-        parts.append(f"static {_signature(name, routine, True)}\n{{\n" + "\n".join(lines) + "\n}\n")
+        parts.append(f"static {_signature(name, routine, True)}\n{{\n" + "\n".join(_paired_sincos(lines)) + "\n}\n")
         calls.append(f"    {name}({call});")
     work = max(len(slots), 1)
     main = (f"{_signature(prefix + 'gen_dynamics', routine, False)}\n{{\n    VD w[{work}];\n"
