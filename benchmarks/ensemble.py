@@ -101,6 +101,8 @@ def lane_loops(text: str, prefix: str) -> str:
     parts, tail = rest[:body_end], rest[body_end:]
     parts = re.sub(r"\b(x|xd|tau|p|w|I|Re)\[(\d+)\]", r"\1[\2][l]", parts)
     parts = parts.replace("\n    const VD ", "\n    const double ").replace("SPLAT(", "(")
+    parts = re.sub(r"    VD (\w+), (\w+);\n    lane_sincos\((.*), &\1, &\2\);",
+                   r"    const double \1 = sin(\3), \2 = cos(\3);", parts)
     parts = re.sub(r"\blane_(\w+)\(", r"\1(", parts)
     parts = parts.replace(")\n{\n", ")\n{\n    for (int l = 0; l < W; ++l) {\n").replace("\n}\n", "\n    }\n}\n")
     return head + parts + tail
