@@ -263,7 +263,7 @@ def _group_order(parameters, torques, y0):
     (break) times together, and among them by parameters, then initial state (lexicographically),
     so that the runs of a group are alike and so are their steps (the paper's batch with the motor
     mass over ±20 %: DOP853's groups take 10 % more steps than the runs alone in a random order,
-    0.6 % fewer in this one)."""
+    within 1 % of theirs in this one)."""
     def key(k):
         torque = torques[k]
         times = torque.times if isinstance(torque, TorqueTable) else torque.breaks
