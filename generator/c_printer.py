@@ -148,6 +148,18 @@ def _limit_indices(meta) -> list[int]:
             for i in range(1, meta["n_links"] + 1)]
 
 
+SCALAR_ENSEMBLE = """int {prefix}simulate_batch_w{width}(int n, const double *p, const double *y0, const int *knot_offsets,
+                                  const double *knot_times, const double *knot_values, const int *zoh,
+                                  const {prefix}controller *controls, const double *rtol, const double *atol,
+                                  const {prefix}sim_options *options, double *samples, {prefix}sim_report *reports)
+{{
+    return {prefix}simulate_batch(n, p, y0, knot_offsets, knot_times, knot_values, zoh, controls, rtol, atol,
+                                  options, samples, reports);
+}}
+"""
+"""The ensemble's entry point for a compiler without vector extensions: the runs one by one."""
+
+
 def _template(name: str) -> Template:
     return Template(resources.files("flexarm.templates").joinpath(name).read_text())
 
@@ -161,9 +173,15 @@ LINEARIZE_DECLARATION = ("int {prefix}linearize(const double *x, const double *x
 def stack_doubles(meta: dict, work: int) -> int:
     """A bound of the doubles in stack arrays along any call chain of the emitted C: the packed
     inertia matrix, the integrator's stages (at most 16 + 9 state vectors live at once, and a few
-    more coordinate and joint vectors) and the largest work array of a generated routine."""
+    more coordinate and joint vectors) and the largest work array of a generated routine; or the
+    ensemble integrator's, the same for 4 lanes at once."""
     ndof, n_links = meta["ndof"], meta["n_links"]
-    return ndof * (ndof + 1) // 2 + 30 * 2 * ndof + 8 * n_links + work
+    scalar = ndof * (ndof + 1) // 2 + 30 * 2 * ndof + 8 * n_links + work
+    # an ensemble of 4 lanes: its group (parameters, 4 states), 20 stage vectors and the wide
+    # accelerations' packed matrix and work array, 4 doubles each, and a lane's scalar chain
+    packed = ndof * (ndof + 1) // 2
+    ensemble = 4 * (len(meta["parameters"]) + 24 * 2 * ndof + packed + work + n_links) + scalar
+    return max(scalar, ensemble)
 
 
 def layout_comment(meta: dict, linearise: bool = False) -> str:
@@ -219,6 +237,8 @@ def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, fil
     files : int
         Number of translation units the part functions are spread over.
     """
+    from .wide_printer import WIDTHS, lane_prefix, wide_sources   # it imports this module
+
     prefix = c_prefix(meta["name"])
     header_name = prefix.rstrip("_") + ".h"
     all_parts, mains, work = [], [], 0
@@ -241,11 +261,18 @@ def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, fil
                   linearise_declarations=(LINEARIZE_DOC + LINEARIZE_DECLARATION.format(prefix=prefix) + "\n"
                                           + public_declaration(_signature(prefix, linearise)))
                   if linearise else "")
+    fields.update(template=_template, wide_declarations=_template("wide_declarations.tmpl").substitute(fields))
+    fields.update(ensembles="".join(_template("ensemble.c.tmpl").substitute(
+                      fields, width=width, avx2=int(width == 4), ens=f"ens{width}_",
+                      lanes=lane_prefix(prefix, width)) for width in WIDTHS),
+                  scalar_ensembles="".join(SCALAR_ENSEMBLE.format(prefix=prefix, width=width) for width in WIDTHS))
+    wide_units = wide_sources(prefix, routines["dynamics"], fields, statements_per_part)
     header = _template("model.h.tmpl").substitute(fields)
     cdef = _template("model.cdef.tmpl").substitute(fields)
     sources = [(prefix + "model.c", _template("model.c.tmpl").substitute(
         fields, routines="\n".join(mains), ldlt=ldlt_source(prefix, meta["ndof"]))),
                (prefix + "integrator.c", _template("integrator.c.tmpl").substitute(fields))]
+    sources += wide_units
     if linearise:
         sources.append((prefix + "linearise.c", _template("linearise.c.tmpl").substitute(fields)))
     per_file = -(-len(all_parts) // files)
