@@ -11,17 +11,19 @@ import statistics
 import time
 
 import flexarm
+from flexarm import modal_integrals, modes
 from flexarm.modal_integrals import link_integrals
-from flexarm.modes import all_link_modes, link_modes
+from flexarm.modes import all_link_modes
 from flexarm.parameters import parameter_values
 
 
 def median_ms(function, repeat: int = 21) -> float:
-    """Median milliseconds of ``function()``, each run with the mode solver's cache emptied first
-    (:func:`flexarm.modes.link_modes` caches by link), so that every run solves the modes."""
+    """Median milliseconds of ``function()``, each run with the caches of the modes (by undamped
+    link) and of a robot's link integrals emptied first, so that every run solves and integrates."""
     samples = []
     for _ in range(repeat):
-        link_modes.cache_clear()
+        modes._solved_modes.cache_clear()
+        modal_integrals._cached_integrals.cache_clear()
         start = time.perf_counter()
         function()
         samples.append(time.perf_counter() - start)

@@ -229,6 +229,11 @@ class PolynomialMode:
     def rotation_d(self, eta):
         return self.power * (self.power - 1) * np.asarray(eta) ** (self.power - 2) / self.length ** self.power
 
+    def fields(self, eta):
+        """The five fields at once, as :meth:`flexarm.modes.Mode.fields` gives them."""
+        return (self.displacement(eta), self.displacement_d(eta), self.rotation_d(eta), self.rotation(eta),
+                self.rotation_d(eta))
+
 
 def test_shortening_integrals_of_polynomial_shapes_in_closed_form():
     """G_kj(eta) = ∫_0^eta W'_k W'_j, its tip value and its integrals against rho, rho eta, rho W_a and
@@ -252,3 +257,36 @@ def test_shortening_integrals_of_polynomial_shapes_in_closed_form():
     np.testing.assert_allclose(li.G2, [[weighted(w * g) for g in G] for w in W], rtol=1e-13)
     np.testing.assert_allclose(li.G3, [[weighted(g * h) for h in G] for g in G], rtol=1e-13)
     assert li.pair_index(1, 0) == 1
+
+
+# ---------------------------------------------------------------- the caches a sweep relies on
+
+def test_caches_share_modes_across_damping_and_change_no_bit():
+    """Links that differ only in damping get the same mode objects (the undamped modes do not depend
+    on it); a robot's integrals from the caches equal the uncached computation bit for bit, its D
+    follows its own damping (D = Kv/E K), and a mode's slope alone equals its fields' slope."""
+    from dataclasses import replace
+
+    from flexarm import modal_integrals as integrals, modes as solver
+    from flexarm.modal_integrals import robot_integrals
+    from flexarm.robot import Joint, Robot
+
+    beam = link(ModeCounts(y=3, z=2), Kv=1100.0)
+    damped = replace(beam, kelvin_voigt=2200.0, air_damping=0.1)
+    assert solver.link_modes(beam, "y", 3) is solver.link_modes(damped, "y", 3)
+    for y_modes in solver.link_modes(beam, "y", 3):
+        eta = np.linspace(0.0, beam.length, 97)
+        assert np.array_equal(y_modes.displacement_d(eta), y_modes.fields(eta)[1])
+    robot = Robot(name="cached", joints=(Joint(), Joint()), links=(beam, damped))
+    cached = robot_integrals(robot)
+    assert cached[0] is robot_integrals(robot)[0]
+    integrals._cached_integrals.cache_clear()
+    solver._solved_modes.cache_clear()
+    integrals._legendre.cache_clear()
+    fresh = [modal_integrals(l, solver.all_link_modes(l)) for l in robot.links]
+    for mine, theirs in zip(cached, fresh):
+        for name in ARRAYS:
+            assert np.array_equal(getattr(mine, name), getattr(theirs, name)), name
+    assert np.array_equal(cached[0].K, cached[1].K)
+    assert np.array_equal(cached[0].D, beam.kelvin_voigt / beam.section.E * cached[0].K)
+    assert not np.array_equal(cached[1].D, damped.kelvin_voigt / damped.section.E * cached[1].K)

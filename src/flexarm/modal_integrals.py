@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import eigh
@@ -161,7 +162,15 @@ def link_integrals(link: Link, n_points: int | None = None) -> LinkIntegrals:
 
 def robot_integrals(robot: Robot) -> list[LinkIntegrals]:
     """The modal integrals of every link of ``robot``, with the mode shapes of :func:`shape_link`."""
-    return [modal_integrals(link, all_link_modes(shape_link(robot, i))) for i, link in enumerate(robot.links)]
+    return [_cached_integrals(link, shape_link(robot, i)) for i, link in enumerate(robot.links)]
+
+
+@lru_cache(maxsize=256)
+def _cached_integrals(link: Link, shaped: Link) -> LinkIntegrals:
+    """:func:`modal_integrals` of `link` with the modes of `shaped`, once per process for each
+    (frozen, hashable) pair: a sweep that varies one link, or only the joints, the torques or the
+    start, recomputes only that link's integrals (their arrays are read-only, so sharing is safe)."""
+    return modal_integrals(link, all_link_modes(shaped))
 
 
 def shape_link(robot: Robot, i: int) -> Link:
@@ -228,12 +237,10 @@ class _Fields:
     """Shapes of all modes at the quadrature nodes and at the tip (rows: modes)."""
 
     def __init__(self, link, modes, eta):
-        tip = np.array([link.length])
-        at = lambda name, x: np.array([getattr(m, name)(x) for m in modes]).reshape(len(modes), x.size)
-        self.phi, self.phi_d = at("displacement", eta), at("displacement_d", eta)
-        self.R, self.R_d = at("rotation", eta), at("rotation_d", eta)
-        self.phi_tip = at("displacement", tip)[:, 0]
-        R_tip = at("rotation", tip)[:, 0]
+        at_nodes = _shapes(modes, eta)
+        self.phi, self.phi_d, self.R, self.R_d = (at_nodes[k] for k in (0, 1, 3, 4))
+        at_tip = _shapes(modes, np.array([link.length]))
+        self.phi_tip, R_tip = at_tip[0][:, 0], at_tip[3][:, 0]
         signs = np.array([ROTATION_SIGN[m.family] for m in modes])
         axes = np.array([ROTATION_COMPONENT[m.family] for m in modes])
         # signed rotation per component: theta[c, k, :] = s_k R_k on axis c, zero elsewhere
@@ -242,10 +249,23 @@ class _Fields:
         self.theta_tip = on_axis * (signs * R_tip)[None]
 
 
+def _shapes(modes, x):
+    """Displacement, its two derivatives, rotation and its derivative of every mode at the points x:
+    an array of shape (5, modes, x.size), each mode's fields evaluated once (:meth:`Mode.fields`)."""
+    return np.array([m.fields(x) for m in modes]).reshape(len(modes), 5, x.size).transpose(1, 0, 2)
+
+
 def _gauss(length, n):
     """Gauss-Legendre nodes and weights on [0, length]; shapes (n,), (n,)."""
-    x, w = roots_legendre(n)
+    x, w = _legendre(n)
     return 0.5 * length * (x + 1.0), 0.5 * length * w
+
+
+@lru_cache(maxsize=64)
+def _legendre(n):
+    """Gauss-Legendre nodes and weights on [-1, 1] (read-only): computed once per process for each n,
+    where every link of every run of a sweep asks for a few sizes."""
+    return tuple(_frozen(a) for a in roots_legendre(n))
 
 
 def _gram(u, v, weight):
@@ -362,7 +382,7 @@ def _shortening(link, modes, n_points):
     f = _Fields(link, modes, eta)
     pairs = same_plane_pairs(modes)
     k, j = (np.array([p[i] for p in pairs], dtype=int) for i in (0, 1))
-    x, w = roots_legendre(eta.size)
+    x, w = _legendre(eta.size)
     inner = 0.5 * np.outer(eta, x + 1.0)                       # (n, n): row n is the rule on [0, eta_n]
     slope = np.array([m.displacement_d(inner.ravel()) for m in modes]).reshape(len(modes), *inner.shape)
     G = (slope[k] * slope[j]) @ (0.5 * w) * eta if pairs else np.zeros((0, eta.size))   # (P, n)

@@ -43,7 +43,7 @@ vector (SVD) of the boundary matrix at the root.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from numbers import Integral
 
@@ -96,6 +96,13 @@ class Branch:
         s, p = self.sigma, self.psi_factor
         return w, s * i, s * w, p * i, p * w
 
+    def slope(self, eta):
+        """W' = sigma I of this branch at eta, alone: the second of :meth:`fields`, bit for bit, at
+        half its cost (the shortening integrals evaluate it on a square grid of points)."""
+        (I1, I2), _ = _basis(self, np.asarray(eta, dtype=float), np)
+        A1, A2 = self.amplitudes
+        return self.sigma * (A1 * I1 + A2 * I2)
+
 
 def _basis(branch, x, xp):
     """The branch's two basis functions W and their consistent antiderivatives I at x.
@@ -140,23 +147,26 @@ class Mode:
 
     def displacement(self, eta):
         """W (bending), U (axial), 0 (torsion); ndarray of eta's shape."""
-        return self._fields(eta)[0]
+        return self.fields(eta)[0]
 
     def displacement_d(self, eta):
         """First derivative of :meth:`displacement` with respect to eta."""
-        return self._fields(eta)[1]
+        if self.family in _BENDING:
+            first, second = (branch.slope(eta) for branch in self.coefficients["branches"])
+            return first + second
+        return self.fields(eta)[1]
 
     def displacement_dd(self, eta):
         """Second derivative of :meth:`displacement` (Euler-Bernoulli: W'' = rotation_d)."""
-        return self._fields(eta)[2]
+        return self.fields(eta)[2]
 
     def rotation(self, eta):
         """Psi (Timoshenko), W' (Euler-Bernoulli), Phi (torsion), 0 (axial)."""
-        return self._fields(eta)[3]
+        return self.fields(eta)[3]
 
     def rotation_d(self, eta):
         """First derivative of :meth:`rotation` with respect to eta."""
-        return self._fields(eta)[4]
+        return self.fields(eta)[4]
 
     @property
     def wavenumber(self) -> float:
@@ -165,8 +175,9 @@ class Mode:
             return max(math.sqrt(abs(b.sigma)) for b in self.coefficients["branches"])
         return self.coefficients["k"]
 
-    def _fields(self, eta):
-        """(displacement, its two derivatives, rotation, its derivative) at eta."""
+    def fields(self, eta):
+        """(displacement, its two derivatives, rotation, its derivative) at eta: all five from one
+        evaluation of the shape (what the methods above pick from)."""
         x = np.asarray(eta, dtype=float)
         c = self.coefficients
         if self.family in _BENDING:
@@ -180,12 +191,12 @@ class Mode:
         return zero, zero, zero, u, du
 
 
-@lru_cache(maxsize=1024)
 def link_modes(link: Link, family: str, count: int) -> tuple[Mode, ...]:
     """The first ``count`` modes of one family of a link, in ascending frequency.
 
-    Cached by the (frozen, hashable) link: checking a robot and computing its parameters ask the
-    solver for the same modes.
+    Cached by the link's undamped copy (:func:`_undamped`; frozen, hashable): checking a robot and
+    computing its parameters ask the solver for the same modes, and the runs of a sweep that vary
+    only a link's damping share them.
 
     Parameters
     ----------
@@ -204,6 +215,18 @@ def link_modes(link: Link, family: str, count: int) -> tuple[Mode, ...]:
         polar rotary inertia (``rotary_inertia[0] = 0``), or no solution found. (The Link has
         checked its own values when it was made: positive length and stiffnesses, and so on.)
     """
+    return _solved_modes(_undamped(link), family, count)
+
+
+def _undamped(link: Link) -> Link:
+    """`link` without its damping (Kelvin-Voigt, air, modal ratios, Rayleigh), which the undamped
+    clamped modes do not depend on: the key of the mode cache."""
+    return replace(link, kelvin_voigt=0.0, air_damping=0.0, damping_ratios=None, rayleigh=(0.0, 0.0))
+
+
+@lru_cache(maxsize=1024)
+def _solved_modes(link, family, count):
+    """:func:`link_modes` of an undamped link, solved once per process."""
     _check_request(link, family, count)
     if count == 0:
         return ()
