@@ -17,7 +17,7 @@ import pytest
 import flexarm
 from conftest import BUILD_DIR
 from flexarm.experiment import PEAKS
-from flexarm.sweep import BangBang, Normal, PDMove, SweepError, Uniform, sweep
+from flexarm.sweep import BangBang, Normal, PDMove, SweepError, Uniform, local_cluster, sweep
 
 distributed = pytest.importorskip("distributed")
 pytest.importorskip("pyarrow")
@@ -31,9 +31,9 @@ OPTIONS = {"output_rate": 200.0, "rtol": 1e-7}
 
 @pytest.fixture(scope="module")
 def client():
-    """A LocalCluster of two single-threaded worker processes, for the module."""
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=":0") as cluster, distributed.Client(cluster) as c:
+    """The LocalCluster a sweep starts by default, with two single-threaded worker processes, for the
+    module."""
+    with local_cluster(2) as cluster, distributed.Client(cluster) as c:
         yield c
 
 
@@ -90,6 +90,17 @@ def test_two_worker_cluster_is_bit_identical_to_serial_runs(arm, client):
     assert sorted(set(table["chunk"])) == [0, 1, 2, 3]
     assert table.groupby("chunk")["joints[1].viscous_friction"].nunique().eq(1).all()  # one structure each
     assert_matches_serial(arm, table)
+
+
+def _worker_settings():
+    import dask
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_"), dask.config.get("distributed.worker.profile.enabled")
+
+
+def test_default_cluster_leaves_out_malloc_trim_and_the_profiler(client):
+    """The workers of local_cluster run without Dask's MALLOC_TRIM_THRESHOLD_ (it makes every large
+    NumPy temporary a fresh mmap: 60 times the page faults per run) and without the profiler."""
+    assert set(client.run(_worker_settings).values()) == {(None, False)}
 
 
 def test_local_threads_give_the_same_results(arm, client):

@@ -30,7 +30,7 @@ that its key is the client's. With ``out`` each finished chunk is written to
 ``out/chunk-NNNNNN.parquet`` (atomically) beside ``out/sweep.json``, the sweep's fingerprint, so a
 sweep restarted with the same ``out`` computes only the missing chunks, and one with another
 specification is refused. Schedulers: a ``distributed.Client`` or a scheduler address; by default a
-LocalCluster of worker processes (one thread each); ``"threads"`` (or no Dask installed): the chunks
+LocalCluster of worker processes (one thread each, :func:`local_cluster`); ``"threads"`` (or no Dask installed): the chunks
 on local threads, with the same results.
 """
 from __future__ import annotations
@@ -605,13 +605,14 @@ def sweep(robot, torque, t_final, *, grid=None, random=None, n_samples=None, see
                                 seed=seed, x0=x0, xd0=xd0, outputs=outputs, residual_after=residual_after,
                                 band=band, family=family, chunk_size=chunk_size, build_dir=build_dir,
                                 progress=progress, **integration)
-    store = _Store(out, chunks) if out is not None else None
+    digest = _digest(chunks)
+    store = _Store(out, len(chunks), digest) if out is not None else None
     pending = [c for c in chunks if store is None or not store.has(c.index)]
     tables = {} if store is None else {i: None for i in range(len(chunks)) if store.has(i)}
     say = progress or (lambda line: None)
     if len(pending) < len(chunks):
         say(f"resuming: {len(chunks) - len(pending)} of {len(chunks)} chunks already in {out}")
-    for done, (chunk, columns) in enumerate(_execute(pending, scheduler, workers, say), start=1):
+    for done, (chunk, columns) in enumerate(_execute(pending, scheduler, workers, say, digest[:12]), start=1):
         table = _table(pandas, chunk, columns, cases, paths)
         if store is not None:
             store.write(chunk.index, table)
@@ -634,10 +635,10 @@ def _table(pandas, chunk, columns, cases, paths):
 class _Store:
     """The per-chunk Parquet files of a sweep in one directory, and its fingerprint."""
 
-    def __init__(self, directory, chunks):
+    def __init__(self, directory, n_chunks, digest):
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
-        manifest = {"format": 1, "chunks": len(chunks), "digest": _digest(chunks)}
+        manifest = {"format": 1, "chunks": n_chunks, "digest": digest}
         path = self.directory / MANIFEST
         if path.exists():
             stored = json.loads(path.read_text())
@@ -681,8 +682,9 @@ def _require(name):
         raise ImportError(f"flexarm.sweep needs {name}: pip install 'flexarm[sweep]'") from None
 
 
-def _execute(chunks, scheduler, workers, say):
-    """Run the chunks where `scheduler` says; (chunk, columns) in the order they finish."""
+def _execute(chunks, scheduler, workers, say, tag):
+    """Run the chunks where `scheduler` says; (chunk, columns) in the order they finish. `tag` (the
+    sweep's digest) starts the names of its Dask tasks."""
     if not chunks:
         return
     workers = (os.cpu_count() or 1) if workers is None else workers
@@ -695,18 +697,40 @@ def _execute(chunks, scheduler, workers, say):
         return
     distributed = _require("distributed")
     if isinstance(scheduler, distributed.Client):
-        yield from _dask(scheduler, chunks, say)
+        yield from _dask(scheduler, chunks, say, tag)
         return
     if scheduler is None:
-        with distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                      dashboard_address=":0") as cluster, distributed.Client(cluster) as client:
-            yield from _dask(client, chunks, say)
+        with local_cluster(workers) as cluster, distributed.Client(cluster) as client:
+            yield from _dask(client, chunks, say, tag)
         return
     if not isinstance(scheduler, str):
         raise SweepError(f"scheduler: expected None, 'threads', an address or a distributed.Client, "
                          f"got {scheduler!r}")
     with distributed.Client(scheduler) as client:
-        yield from _dask(client, chunks, say)
+        yield from _dask(client, chunks, say, tag)
+
+
+def local_cluster(workers):
+    """The LocalCluster a sweep starts by default: `workers` processes of one thread each (a chunk is
+    one single-threaded simulate_batch call), nannies that restart a killed worker, the dashboard on
+    a free port. Two of Dask's defaults are left out, because they cost the runs CPU time:
+
+    - ``MALLOC_TRIM_THRESHOLD_=65536`` in the workers' environment: it turns off glibc's adaptive
+      mmap threshold, so every NumPy temporary above 128 kB (the shortening integrals' grids) is
+      mapped and unmapped again; measured: 546 instead of 9 page faults and 1.6 ms of system time
+      per run of the paper's manoeuvre (of ~30 ms). A sweep's memory is small; nothing to trim.
+    - the statistical profiler, which samples the running task's stack every 10 ms: 0.009 cores
+      per worker measured on 2 cores.
+    """
+    import dask
+    import distributed
+
+    environment = {name: value for name, value in dask.config.get("distributed.nanny.pre-spawn-environ").items()
+                   if name != "MALLOC_TRIM_THRESHOLD_"}
+    with dask.config.set({"distributed.worker.profile.enabled": False,
+                          "distributed.nanny.pre-spawn-environ": environment}):
+        return distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                        dashboard_address=":0")
 
 
 def _has_distributed():
@@ -728,16 +752,15 @@ def _threads(chunks, workers):
                 future.cancel()
 
 
-def _dask(client, chunks, say):
+def _dask(client, chunks, say, tag):
     """The chunks as tasks of `client`; a task whose worker dies is rerun by the scheduler."""
     from distributed import as_completed as dask_completed
 
     say(f"dask: {len(client.scheduler_info().get('workers', {}))} workers, dashboard {client.dashboard_link}")
-    tag = _digest(chunks)[:12]
-    futures = {client.submit(run_chunk, chunk, key=f"flexarm-sweep-{tag}-{chunk.index}", pure=False): chunk
-               for chunk in chunks}
+    keys = [f"flexarm-sweep-{tag}-{chunk.index}" for chunk in chunks]
+    futures = dict(zip(client.map(run_chunk, chunks, key=keys, pure=False), chunks))   # one graph update
     try:
-        for future in dask_completed(futures):
-            yield futures[future], future.result()
+        for future, columns in dask_completed(futures, with_results=True):   # fetched in the background
+            yield futures[future], columns
     finally:
         client.cancel(list(futures))
