@@ -47,6 +47,7 @@ def generate_sources(structure, meta: dict, stats: dict | None = None, progress=
     stats["op_count"] = {name: routine.op_count for name, routine in routines.items()}
     stats["optimise"], clock = time.perf_counter() - clock, time.perf_counter()
     report("printing C")
-    sources = print_model(routines, dict(meta, op_count=stats["op_count"]), statements_per_part)
+    sources = print_model(routines, dict(meta, op_count=stats["op_count"]), statements_per_part,
+                          chain=derivation.chain)
     stats["print"] = time.perf_counter() - clock
     return sources

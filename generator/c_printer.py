@@ -30,7 +30,7 @@ INPUT_ARRAYS = ("x", "xd", "xdd", "tau", "p")
 ARGUMENT_DECLARATIONS = {name: f"const double *restrict {name}" for name in INPUT_ARRAYS}
 OUTPUT_DECLARATIONS = {"dynamics": "double *restrict I, double *restrict Re",
                        "mass_matrix": "double *restrict I", "potential": "double *restrict V",
-                       "tips": "double *restrict tips",
+                       "tips": "double *restrict tips", "chain": "double *restrict S, double *restrict Re",
                        "linearise": "double *restrict drdx, double *restrict drdxd"}
 
 
@@ -195,7 +195,43 @@ def _parameter_lines(parameters) -> list[str]:
     return lines
 
 
-def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, files: int = 4) -> CSources:
+ACCEL_LDLT = """int ${prefix}accel(const double *x, const double *xd, const double *tau, const double *p, double *xdd)
+{
+    double packed[NPACKED];
+    ${prefix}gen_dynamics(x, xd, tau, p, packed, xdd);
+    return ldlt_solve(packed, xdd);
+}
+"""
+ACCEL_CHAIN = """$solver
+int ${prefix}accel(const double *x, const double *xd, const double *tau, const double *p, double *xdd)
+{
+    double S[$size], re[NDOF];
+    ${prefix}gen_chain(x, xd, tau, p, S, re);
+    const int status = chain_solve(S, re, xdd);
+    if (status)
+        return status;
+    double sum = 0.0;
+    for (int i = 0; i < NDOF; ++i)
+        sum += xdd[i];
+    return isfinite(sum) ? 0 : ${prefix}ACCEL_NOT_FINITE;
+}
+"""
+
+
+def accel_source(prefix: str, chain) -> str:
+    """C of ``{prefix}accel``: the L D L^T of the assembled I, or with a :class:`.chain.ChainLayout`
+    the articulated solve of ``templates/chain_solve.c.tmpl`` on the output S of ``gen_chain``."""
+    if chain is None:
+        return Template(ACCEL_LDLT).substitute(prefix=prefix)
+    per_link = {key: ", ".join(str(link[key]) for link in chain.links) for key in chain.links[0]}
+    solver = _template("chain_solve.c.tmpl").substitute(
+        per_link, prefix=prefix, dim=chain.dim, ncols=len(chain.cols),
+        mmax=max(1, max(link["modes"] for link in chain.links)))
+    return Template(ACCEL_CHAIN).substitute(prefix=prefix, solver=solver, size=max(chain.size, 1))
+
+
+def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, files: int = 4,
+                chain=None) -> CSources:
     """All C sources of a model.
 
     Parameters
@@ -208,6 +244,8 @@ def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, fil
         Largest number of statements in one C function.
     files : int
         Number of translation units the part functions are spread over.
+    chain : ChainLayout, optional
+        The layout of the ``chain`` routine's output S: accel solves by the articulated elimination.
     """
     prefix = c_prefix(meta["name"])
     header_name = prefix.rstrip("_") + ".h"
@@ -234,7 +272,7 @@ def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, fil
     header = _template("model.h.tmpl").substitute(fields)
     cdef = _template("model.cdef.tmpl").substitute(fields)
     sources = [(prefix + "model.c", _template("model.c.tmpl").substitute(
-        fields, routines="\n".join(mains), ldlt=ldlt_source(prefix, meta["ndof"]))),
+        fields, routines="\n".join(mains), ldlt=ldlt_source(prefix, meta["ndof"]), accel=accel_source(prefix, chain))),
                (prefix + "integrator.c", _template("integrator.c.tmpl").substitute(fields))]
     if linearise:
         sources.append((prefix + "linearise.c", _template("linearise.c.tmpl").substitute(fields)))

@@ -57,6 +57,8 @@ import sympy as sp
 from flexarm.parameter_table import ParameterTable, parameter_table
 from flexarm.structure import FAMILY_COMPONENTS, Structure, bending_pairs
 
+from .chain import ChainLayout, chain_outputs, use_chain
+
 
 @dataclass(frozen=True)
 class Inputs:
@@ -79,13 +81,15 @@ class Derivation:
     ``assignments`` define every intermediate symbol from inputs and earlier intermediates.
     ``outputs`` maps an output name to its list of expressions: ``"I"`` the lower triangle of the
     inertia matrix row by row (I[0,0], I[1,0], I[1,1], ...), ``"Re"``, ``"V"`` (one entry) and
-    ``"tips"`` (x, y, z of each link's deformed tip).
+    ``"tips"`` (x, y, z of each link's deformed tip); for a long chain (:func:`.chain.use_chain`)
+    also ``"S"``, the quantities of the articulated solve, laid out as ``chain`` says.
     """
 
     structure: Structure
     inputs: Inputs
     assignments: tuple[tuple[sp.Symbol, sp.Expr], ...]
     outputs: dict
+    chain: "ChainLayout | None" = None
 
 
 class _Recorder:
@@ -747,8 +751,11 @@ class _Derivator:
         self.rotors()
         outputs = {"Re": self.right_hand_side(), "I": self.inertia(), "V": [self.potential()],
                    "tips": self.tips()}
+        layout = None
+        if use_chain(self.structure):
+            outputs["S"], layout = chain_outputs(self)
         self.params.check_all_used()
-        return Derivation(self.structure, self.inputs, tuple(self.rec.assignments), outputs)
+        return Derivation(self.structure, self.inputs, tuple(self.rec.assignments), outputs, layout)
 
 
 def derive(structure: Structure) -> Derivation:

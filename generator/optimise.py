@@ -21,6 +21,8 @@ ROUTINES = {
     "mass_matrix": (("x", "p"), ("I",)),
     "potential": (("x", "p"), ("V",)),
     "tips": (("x", "p"), ("tips",)),
+    # the articulated solve's quantities (.chain) with Re, for accel of a long chain
+    "chain": (("x", "xd", "tau", "p"), ("S", "Re")),
     # from the Jacobian derivation (.jacobian): d(I xdd - Re)/dx and /dxd, row-major
     "linearise": (("x", "xd", "xdd", "tau", "p"), ("drdx", "drdxd")),
 }
@@ -123,5 +125,6 @@ def _check_closed(routine: Routine) -> None:
 
 
 def make_routines(derivation: Derivation) -> dict[str, Routine]:
-    """The routines :data:`BASE_ROUTINES` of one derivation."""
-    return {name: make_routine(derivation, name) for name in BASE_ROUTINES}
+    """The routines :data:`BASE_ROUTINES` of one derivation, and ``chain`` when it has the output S."""
+    names = BASE_ROUTINES + (("chain",) if "S" in derivation.outputs else ())
+    return {name: make_routine(derivation, name) for name in names}
