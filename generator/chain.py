@@ -29,11 +29,6 @@ from dataclasses import dataclass
 import sympy as sp
 
 
-CHAIN_MIN_NDOF = 17
-"""Smallest number of coordinates that gets the articulated solve (below it the straight-line
-L D L^T of the assembled I is cheaper; ``benchmarks/long_arms.py``)."""
-
-
 @dataclass(frozen=True)
 class ChainLayout:
     """Where the chain quantities sit in the output array S of the ``chain`` routine.
@@ -54,17 +49,6 @@ class ChainLayout:
     @property
     def dim(self) -> int:
         return len(self.rows) * len(self.cols)
-
-
-def chain_supported(structure) -> bool:
-    """The articulated solve covers every structure except complete rotor models (their gyroscopic
-    coupling adds rank-one terms to I that :data:`ChainLayout` has no place for)."""
-    return not (structure.rotor_model == "complete" and any(link.has_rotor for link in structure.links))
-
-
-def use_chain(structure) -> bool:
-    """Whether accel solves by the articulated elimination (structural: part of the generated code)."""
-    return chain_supported(structure) and structure.ndof >= CHAIN_MIN_NDOF
 
 
 def _trace(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
@@ -106,7 +90,8 @@ def _support(matrices) -> tuple[tuple[int, ...], tuple[int, ...]]:
 
 def chain_outputs(d) -> tuple[list, ChainLayout]:
     """The flat output S and its layout, from a :class:`.derivation._Derivator` after Steps 1-6 and
-    the rotors (``d.rotor_inertia`` holds only diagonal entries when :func:`chain_supported`)."""
+    the rotors (``d.rotor_inertia`` holds only diagonal entries when
+    :func:`flexarm.structure.articulated_solve`)."""
     rec = d.rec
     xi = _xi(d, rec)
     rows, cols = _support(list(xi.values()))

@@ -55,9 +55,9 @@ from dataclasses import dataclass
 import sympy as sp
 
 from flexarm.parameter_table import ParameterTable, parameter_table
-from flexarm.structure import FAMILY_COMPONENTS, Structure, bending_pairs
+from flexarm.structure import FAMILY_COMPONENTS, Structure, articulated_solve, bending_pairs
 
-from .chain import ChainLayout, chain_outputs, use_chain
+from .chain import ChainLayout, chain_outputs
 
 
 @dataclass(frozen=True)
@@ -81,7 +81,7 @@ class Derivation:
     ``assignments`` define every intermediate symbol from inputs and earlier intermediates.
     ``outputs`` maps an output name to its list of expressions: ``"I"`` the lower triangle of the
     inertia matrix row by row (I[0,0], I[1,0], I[1,1], ...), ``"Re"``, ``"V"`` (one entry) and
-    ``"tips"`` (x, y, z of each link's deformed tip); for a long chain (:func:`.chain.use_chain`)
+    ``"tips"`` (x, y, z of each link's deformed tip); for a long chain (``articulated_solve``)
     also ``"S"``, the quantities of the articulated solve, laid out as ``chain`` says.
     """
 
@@ -752,7 +752,7 @@ class _Derivator:
         outputs = {"Re": self.right_hand_side(), "I": self.inertia(), "V": [self.potential()],
                    "tips": self.tips()}
         layout = None
-        if use_chain(self.structure):
+        if articulated_solve(self.structure):
             outputs["S"], layout = chain_outputs(self)
         self.params.check_all_used()
         return Derivation(self.structure, self.inputs, tuple(self.rec.assignments), outputs, layout)

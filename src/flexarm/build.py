@@ -23,7 +23,7 @@ from .loader import load_extension
 from .model import BuildInfo, Model
 from .parameter_table import parameter_table
 from .robot import Joint, Link, ModeCounts, Robot, Section, default_robot, require_robot
-from .structure import Structure, c_prefix, structure_of
+from .structure import Structure, articulated_solve, c_prefix, structure_of
 
 MODEL_FILE = "model.json"
 """Stored in the build directory for :func:`load`: the robot the model was first built for and the
@@ -86,7 +86,8 @@ def key_material(name: str, structure: Structure, jacobians: bool = False) -> di
     """What identifies a model's generated code, before anything is generated."""
     return {"name": name, "structure": structure.as_dict(), "generator_version": __version__,
             "generator_sources": source_digest(*generating_sources()),
-            "statements_per_part": STATEMENTS_PER_PART, "jacobians": jacobians}
+            "statements_per_part": STATEMENTS_PER_PART, "jacobians": jacobians,
+            "articulated_solve": articulated_solve(structure)}
 
 
 def model_meta(name: str, structure: Structure, key: str) -> dict:

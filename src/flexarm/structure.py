@@ -265,3 +265,17 @@ def shortening_quads(link: LinkStructure):
 def c_prefix(model_name: str) -> str:
     """The prefix shared by every exported C name of a model (``fa_<name>_``)."""
     return "fa_" + re.sub(r"[^0-9a-zA-Z]+", "_", model_name).strip("_").lower() + "_"
+
+
+ARTICULATED_MIN_NDOF = 17
+"""Smallest number of coordinates whose accel solves by the articulated elimination
+(``generator/chain.py``); below it the straight-line L D L^T of the assembled I is cheaper
+(``benchmarks/long_arms.py``)."""
+
+
+def articulated_solve(structure: Structure) -> bool:
+    """Whether accel solves I xdd = Re by the articulated elimination instead of the L D L^T of I
+    (structural, in the cache key). Not for complete rotor models: their gyroscopic coupling adds
+    rank-one terms to I that the chain's per-link quantities have no place for."""
+    complete_rotors = structure.rotor_model == "complete" and any(link.has_rotor for link in structure.links)
+    return not complete_rotors and structure.ndof >= ARTICULATED_MIN_NDOF

@@ -1,0 +1,95 @@
+"""The articulated solve of I xdd = Re (generator/chain.py, templates/chain_solve.c.tmpl).
+
+Long arms get it from ``ARTICULATED_MIN_NDOF`` coordinates on; here the threshold is lowered so that
+small robots (cheap to build and to derive by brute force) take the same code path. Their
+accelerations are held to the brute-force Lagrange reference (``tests/reference/lagrange.py``) solved
+by numpy, and to the L D L^T solve of the same model's assembled I and Re, in mass-normalised
+coordinates (``sqrt(diag I) xdd``, where every coordinate counts alike) to a bound set by the
+conditioning of the scaled I: a backward-stable solve of a system whose data agree to 1e-12 differs
+by at most about ``cond * 1e-12``.
+"""
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import flexarm.structure as structure_module
+from flexarm.structure import articulated_solve, structure_of
+from reference import mass_scaling, random_state, relative_error
+
+STATES = 4
+
+
+def routine_ops(model) -> dict:
+    """Operations of each generated routine (the build's model.json)."""
+    return json.loads((model.info.directory / "model.json").read_text())["op_count"]
+
+
+@pytest.fixture(scope="module")
+def articulated(built_model):
+    """``articulated(robot) -> Model`` built with the articulated solve (threshold lowered)."""
+    cache = {}
+
+    def build(robot):
+        if robot not in cache:
+            with pytest.MonkeyPatch.context() as patch:
+                patch.setattr(structure_module, "ARTICULATED_MIN_NDOF", 1)
+                assert articulated_solve(structure_of(robot))
+                cache[robot] = built_model(robot)
+        return cache[robot]
+    return build
+
+
+def elastic_reduced(robot):
+    """``robot`` with an elastic joint 2 and reduced rotor models on both joints (motor angles that
+    move no frame, rotor inertia on the diagonal)."""
+    joints = tuple(replace(j, rotor_inertia=2.0e-4, gear_ratio=20.0, joint_stiffness=40.0 * i, joint_damping=0.1 * i)
+                   for i, j in enumerate(robot.joints))
+    return replace(robot, name=robot.name + "_elastic", joints=joints, rotor_model="reduced")
+
+
+def scaled_agreement(xdd, expected_xdd, inertia):
+    """(relative error of sqrt(diag I) xdd, the bound 1e-12 * cond of the mass-normalised I)."""
+    s = mass_scaling(inertia)
+    bound = 1e-12 * max(np.linalg.cond(s[:, None] * inertia * s[None, :]), 10.0)
+    return relative_error(xdd / s, expected_xdd / s), bound
+
+
+@pytest.mark.parametrize("name", ["flexible_2link", "spatial_rigid_4link"])
+def test_articulated_accel_equals_lagrange(name, request, articulated, lagrange, rng):
+    robot = request.getfixturevalue(name)
+    model, reference = articulated(robot), lagrange(robot)
+    assert "chain" in routine_ops(model)
+    for _ in range(STATES):
+        x, xd = random_state(robot, rng)
+        tau = rng.uniform(-1.0, 1.0, robot.n_links)
+        inertia = reference.mass_matrix(x)
+        error, bound = scaled_agreement(model.accel(x, xd, tau), np.linalg.solve(inertia, reference.rhs(x, xd, tau)),
+                                        inertia)
+        assert error < bound
+
+
+def test_articulated_accel_equals_assembled_solve(flexible_2link, articulated, rng):
+    """Stiffening, an elastic joint and reduced rotors: the chain path against the same model's I, Re."""
+    robot = replace(elastic_reduced(flexible_2link), geometric_stiffening=True)
+    model = articulated(robot)
+    assert "chain" in routine_ops(model) and "m2" in model.coordinates
+    for _ in range(STATES):
+        x, xd = random_state(robot, rng)
+        tau = rng.uniform(-1.0, 1.0, robot.n_links)
+        inertia = model.mass_matrix(x)
+        error, bound = scaled_agreement(model.accel(x, xd, tau), np.linalg.solve(inertia, model.rhs(x, xd, tau)),
+                                        inertia)
+        assert error < bound
+
+
+def test_long_arms_take_the_articulated_solve():
+    """The threshold: 10 links x 3 modes do, the default arm does not; complete rotors never."""
+    from flexarm.arms import default_arm
+    assert articulated_solve(structure_of(default_arm(10, 3)))
+    assert not articulated_solve(structure_of(default_arm(2, 3)))
+    long_rotors = default_arm(10, 3)
+    long_rotors = replace(long_rotors, joints=tuple(replace(j, rotor_inertia=1e-4, gear_ratio=10.0)
+                                                    for j in long_rotors.joints), rotor_model="complete")
+    assert not articulated_solve(structure_of(long_rotors))
