@@ -105,8 +105,9 @@ int main(int argc, char **argv)
 
 def callgrind_split(model, states, count: int = 20) -> dict:
     """Instructions per acceleration (valgrind --tool=callgrind over `count` states): the whole of
-    accel, the generated routine it calls (gen_chain or gen_dynamics, inclusive) and the rest, the
-    solve. The model's own C files are compiled with its flags into a small driver program."""
+    accel, the generated routine's part functions it calls (gen_chain or gen_dynamics; they are in
+    other translation units, so never inlined) and the rest, the solve. The model's own C files are
+    compiled (gcc -O3) with a small driver program."""
     if shutil.which("valgrind") is None:
         return {"callgrind": "valgrind not found"}
     info = model.info
@@ -138,7 +139,8 @@ def callgrind_split(model, states, count: int = 20) -> dict:
         if match:
             inclusive.setdefault(match.group(2), int(match.group(1).replace(",", "")))
     accel = inclusive.get(f"{prefix}accel", 0) / count
-    generated = max(inclusive.get(f"{prefix}gen_chain", 0), inclusive.get(f"{prefix}gen_dynamics", 0)) / count
+    routine = "gen_chain_part" if f"{prefix}gen_chain_part0" in inclusive else "gen_dynamics_part"
+    generated = sum(v for k, v in inclusive.items() if k.startswith(prefix + routine)) / count
     return {"accel_instructions": accel, "generated_instructions": generated,
             "solve_instructions": accel - generated}
 

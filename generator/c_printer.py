@@ -224,9 +224,10 @@ def accel_source(prefix: str, chain) -> str:
     if chain is None:
         return Template(ACCEL_LDLT).substitute(prefix=prefix)
     per_link = {key: ", ".join(str(link[key]) for link in chain.links) for key in chain.links[0]}
+    modes = [link["modes"] for link in chain.links]
     solver = _template("chain_solve.c.tmpl").substitute(
-        per_link, prefix=prefix, dim=chain.dim, ncols=len(chain.cols),
-        mmax=max(1, max(link["modes"] for link in chain.links)))
+        per_link, prefix=prefix, dim=chain.dim, ncols=len(chain.cols), mmax=max(1, max(modes)),
+        uniform=modes[0] if len(set(modes)) == 1 else -1)
     return Template(ACCEL_CHAIN).substitute(prefix=prefix, solver=solver, size=max(chain.size, 1))
 
 
