@@ -372,6 +372,17 @@ def stiffened_default_robot():
     return replace(robot, geometric_stiffening=True, name=f"{robot.name}-stiffened")
 
 
+def ur_like_robot():
+    """A rigid spatial 6-link chain with twists and offsets like a UR5 (twists pi/2 at joints 2 and 5,
+    -pi/2 at joint 6; offsets d along joints 1, 4, 5, 6; upper and lower arm 0.425 and 0.392 m)."""
+    robot = default_arm(6, 0)
+    twists, offsets = (0.0, np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2), (0.089, 0.0, 0.0, 0.109, 0.095, 0.082)
+    lengths = (0.1, 0.425, 0.392, 0.1, 0.1, 0.08)
+    joints = tuple(replace(j, alpha=a, d=d) for j, a, d in zip(robot.joints, twists, offsets))
+    links = tuple(replace(link, length=length) for link, length in zip(robot.links, lengths))
+    return replace(robot, name="ur-like-6link", joints=joints, links=links, gravity=(0.0, 0.0, -9.81))
+
+
 def evaluation_section(settings: dict, build_dir: Path, cache: Path) -> dict:
     """The default arm without and with geometric stiffening, and the rigid 6-link chain: flexarm, its
     Python evaluation, Pinocchio."""
@@ -384,7 +395,9 @@ def evaluation_section(settings: dict, build_dir: Path, cache: Path) -> dict:
     evaluation = {name: {**python_calls(model, states, settings), "op_count": model.info.op_count,
                          "accel_batch_per_state_us": batches[name] / len(states[0]) * 1e6}
                   for name, model in models.items()}
-    return {**evaluation, "rigid 6 links": rigid_evaluation(rigid, settings, cache)}
+    ur_like = flexarm.build(ur_like_robot(), build_dir=build_dir)
+    return {**evaluation, "rigid 6 links": rigid_evaluation(rigid, settings, cache),
+            "rigid UR-like 6 links": rigid_evaluation(ur_like, settings, cache)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -513,6 +526,14 @@ def evaluation_targets(evaluation: dict) -> list[dict]:
                             "flexarm / Pinocchio", ours_c < theirs))
     else:
         found.append(target(name, rigid["cpp"]))
+    ur_like = evaluation["rigid UR-like 6 links"]
+    name = "rigid UR-like 6 links (twists), per state in C: >= 3x faster than Pinocchio's aba in C++"
+    if ur_like["cpp"] == "timed":
+        ours, theirs = ur_like["accel_batch_per_state_us"], ur_like["pin_aba_cpp_per_state_us"]
+        found.append(target(name, f"flexarm {ours:.3f} µs, Pinocchio {theirs:.3f} µs", theirs / ours,
+                            "Pinocchio / flexarm", theirs >= 3 * ours))
+    else:
+        found.append(target(name, ur_like["cpp"]))
     theirs = rigid["pin_aba_python_us"]
     return found + [target("rigid 6 links, per call from Python: model.accel faster than pin.aba",
                            f"flexarm accel {ours_py:.2f} µs (accel_into {fast:.2f} µs), pin.aba {theirs:.2f} µs",
