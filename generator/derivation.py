@@ -63,7 +63,9 @@ from dataclasses import dataclass, field
 import sympy as sp
 
 from flexarm.parameter_table import ParameterTable, parameter_table
-from flexarm.structure import FAMILY_COMPONENTS, Structure, bending_pairs
+from flexarm.structure import FAMILY_COMPONENTS, Structure, articulated_solve, bending_pairs
+
+from .chain import ChainLayout, chain_outputs
 
 from .kinematics import frame_outputs
 
@@ -91,7 +93,9 @@ class Derivation:
     ``outputs`` maps an output name to its list of expressions: ``"I"`` the lower triangle of the
     inertia matrix row by row (I[0,0], I[1,0], I[1,1], ...), ``"Re"``, ``"V"`` (one entry) and
     ``"tips"`` (x, y, z of each link's deformed tip), and the kinematics of :mod:`.kinematics`
-    (``"poses"``, ``"frame_velocities"``, ``"ee_jacobian"``, ``"tip_accelerations"``).
+    (``"poses"``, ``"frame_velocities"``, ``"ee_jacobian"``, ``"tip_accelerations"``); for a long
+    chain (``articulated_solve``) also ``"S"``, the quantities of the articulated solve, laid out as
+    ``chain`` says.
     """
 
     structure: Structure
@@ -101,6 +105,7 @@ class Derivation:
     recursion: object = field(default=None, compare=False, repr=False)
     """The derivator that recorded the assignments: its named matrices by frame and coordinate (T,
     dT, EA, B5, TN, ...), for the derivations built on this one (.inverse_dynamics); None otherwise."""
+    chain: "ChainLayout | None" = None
 
 
 def _all_negative(expr: sp.Expr) -> bool:
@@ -851,8 +856,12 @@ class _Derivator:
         self.rotors()
         outputs = {"Re": self.right_hand_side(), "I": self.inertia(), "V": [self.potential()],
                    "tips": self.tips(), **frame_outputs(self)}
+        layout = None
+        if articulated_solve(self.structure):
+            outputs["S"], layout = chain_outputs(self)
         self.params.check_all_used()
-        return Derivation(self.structure, self.inputs, tuple(self.rec.assignments), outputs, recursion=self)
+        return Derivation(self.structure, self.inputs, tuple(self.rec.assignments), outputs, chain=layout,
+                          recursion=self)
 
 
 def derive(structure: Structure) -> Derivation:
