@@ -5,8 +5,9 @@ not produce.
    Lagrange reference (tests/reference/lagrange.py), which puts the shortening
    ``u = -1/2 sum delta_k delta_j G_kj`` into the position of every mass point and of the tip frame,
    turns the tip frame by the rotation to second order ``1 + Theta + ½ Theta²``, and derives the
-   equations from the energies, for one and two links with y, z, torsion and axial
-   modes, a motor and a payload with rotary inertia, in both rotary-inertia conventions.
+   equations from the energies, for one link with y, z, torsion and axial modes and two links
+   with y, z and axial modes (link 1's torsion left out: see ``flexible_2link_no_torsion``), a motor
+   and a payload with rotary inertia, in both rotary-inertia conventions.
 2. Energy: undamped and unforced, T + V is conserved over 2 s (the kinematics is exact, so the
    model is Lagrangian); with damping and torques its change is the work of the torques minus the
    dissipation.
@@ -42,7 +43,6 @@ from test_dynamics import energy_run, initial_state, torque
 
 pytestmark = pytest.mark.compiles
 
-FLEXIBLE = ["flexible_1link", "flexible_2link"]
 CONVENTIONS = ["absolute", "paper"]
 STATES = 5
 
@@ -54,8 +54,18 @@ def stiffened(request, robot_name, convention="absolute"):
                    name=f"{robot.name}_stiffened")
 
 
+@pytest.fixture(scope="session")
+def flexible_2link_no_torsion(flexible_2link):
+    """``flexible_2link`` without link 1's torsion mode (y, z and axial remain): the stiffened
+    two-link Lagrange reference takes 60 s to derive without it and 200 s with it. Link 1's torsion
+    under stiffening is compared in one link (``flexible_1link``), and the torsion part of the tip
+    frame's second-order rotation by test_kinematics (R^T R - 1 quartic in the deflections)."""
+    link1 = replace(flexible_2link.links[0], modes=ModeCounts(y=1, z=1, axial=1))
+    return replace(flexible_2link, links=(link1, flexible_2link.links[1]), name="ref_flexible_2link_no_torsion")
+
+
 @pytest.mark.parametrize("convention", CONVENTIONS)
-@pytest.mark.parametrize("robot_name", FLEXIBLE)
+@pytest.mark.parametrize("robot_name", ["flexible_1link", "flexible_2link_no_torsion"])
 def test_brute_force_lagrange_equals_stiffened_model(robot_name, convention, request, built_model, lagrange,
                                                      rng):
     """``I``, ``Re`` and its velocity part to 1e-12 of their norms, as they are and mass-normalised,
@@ -66,11 +76,12 @@ def test_brute_force_lagrange_equals_stiffened_model(robot_name, convention, req
                            energy=True)
 
 
-def test_stiffening_changes_the_dynamics(flexible_2link, request, built_model, lagrange, rng):
+def test_stiffening_changes_the_dynamics(flexible_2link_no_torsion, request, built_model, lagrange, rng):
     """The references with and without stiffening differ by far more than the 1e-12 above (the
     comparison can fail)."""
-    plain, stiff = lagrange(flexible_2link), lagrange(stiffened(request, "flexible_2link"))
-    x, xd = random_state(flexible_2link, rng)
+    plain = lagrange(flexible_2link_no_torsion)
+    stiff = lagrange(stiffened(request, "flexible_2link_no_torsion"))
+    x, xd = random_state(flexible_2link_no_torsion, rng)
     assert relative_error(plain.mass_matrix(x), stiff.mass_matrix(x)) > 1e-4
     assert relative_error(plain.rhs(x, xd, [0.0, 0.0]), stiff.rhs(x, xd, [0.0, 0.0])) > 1e-4
 
