@@ -57,7 +57,7 @@ SETTINGS = {   # full run, --quick run
     "full": {"links": range(1, 7), "modes": range(1, 7), "rigid": (2, 6, 10), "spatial": True,
              "repeat": 7, "calls": 2000, "states": 10000, "sim_repeat": 21, "scipy_repeat": 5,
              "batch_runs": 1000, "exudyn_repeat": 3, "ensemble_rounds": 3,
-             "sweep": {"runs": 1000, "chunk": 25, "turns": 3, "overhead_tasks": 100}},
+             "sweep": {"runs": 1000, "chunk": 50, "turns": 3, "overhead_tasks": 100}},
     "quick": {"links": range(1, 3), "modes": range(1, 4), "rigid": (2,), "spatial": False,
               "repeat": 3, "calls": 500, "states": 2000, "sim_repeat": 5, "scipy_repeat": 2,
               "batch_runs": 40, "exudyn_repeat": 1, "ensemble_rounds": 1,

@@ -22,7 +22,7 @@ bound of the ratio: (CPU of the 1-worker sweep's busiest process) / (all CPU of 
 one per task against all in one task, on the 1-worker cluster; (difference) / (tasks - 1), in wall
 and in CPU time of all processes (and of each part).
 
-Run: ``.venv/bin/python benchmarks/sweep_throughput.py [--runs 1000] [--chunk 25] [--turns 3] [--json FILE]``
+Run: ``.venv/bin/python benchmarks/sweep_throughput.py [--runs 1000] [--chunk 50] [--turns 3] [--json FILE]``
 (about 4 min on a quiet 2-core machine).
 """
 from __future__ import annotations
@@ -193,7 +193,7 @@ def markdown(r: dict) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=1000)
-    parser.add_argument("--chunk", type=int, default=25)
+    parser.add_argument("--chunk", type=int, default=50)
     parser.add_argument("--turns", type=int, default=3)
     parser.add_argument("--overhead-tasks", type=int, default=100)
     parser.add_argument("--json", help="write the numbers to this file")
