@@ -89,16 +89,20 @@ def _work_slots(chunks) -> dict:
     return slots
 
 
-def _part_lines(chunk, slots: dict, printer: ArrayPrinter) -> tuple[str, ...]:
+def _part_lines(chunk, slots: dict, printer: ArrayPrinter, c_type: str = "double",
+                value_of=None) -> tuple[str, ...]:
+    """The C statements of one part: outputs, work-array slots and local constants of type `c_type`,
+    each value printed by `value_of` (default: the printer; the lane-wide printer passes its own)."""
+    value_of = printer.doprint if value_of is None else value_of
     lines = []
     for symbol, value in chunk:
         if symbol is None:
             out, k, expr = value
-            lines.append(f"    {out}[{k}] = {printer.doprint(expr)};")
+            lines.append(f"    {out}[{k}] = {value_of(expr)};")
         elif symbol in slots:
-            lines.append(f"    {slots[symbol]} = {printer.doprint(value)};")
+            lines.append(f"    {slots[symbol]} = {value_of(value)};")
         else:
-            lines.append(f"    const double {printer.doprint(symbol)} = {printer.doprint(value)};")
+            lines.append(f"    const {c_type} {printer.doprint(symbol)} = {value_of(value)};")
     return tuple(lines)
 
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import re
 
-from .c_printer import ArrayPrinter, _split, _work_slots
-from .ldlt import STRAIGHT_LINE_MAX, _packed
+from .c_printer import ArrayPrinter, _part_lines, _split, _work_slots
+from .ldlt import STRAIGHT_LINE_MAX, _difference, _packed
 from .optimise import Routine
 
 WIDTHS = (4, 2)
@@ -102,15 +102,7 @@ def wide_dynamics(prefix: str, routine: Routine, statements_per_part: int) -> st
     call = ", ".join([*routine.inputs, "w", "I", "Re"])
     parts, calls = [], []
     for number, chunk in enumerate(chunks):
-        lines = []
-        for symbol, value in chunk:
-            if symbol is None:
-                out, k, expr = value
-                lines.append(f"    {out}[{k}] = {_value(printer, expr)};")
-            elif symbol in slots:
-                lines.append(f"    {slots[symbol]} = {_value(printer, value)};")
-            else:
-                lines.append(f"    const VD {printer.doprint(symbol)} = {_value(printer, value)};")
+        lines = list(_part_lines(chunk, slots, printer, "VD", lambda expr: _value(printer, expr)))
         name = f"{prefix}gen_dynamics_part{number}"
         parts.append(f"static {_signature(name, routine, True)}\n{{\n" + "\n".join(_paired_sincos(lines)) + "\n}\n")
         calls.append(f"    {name}({call});")
@@ -118,10 +110,6 @@ def wide_dynamics(prefix: str, routine: Routine, statements_per_part: int) -> st
     main = (f"{_signature(prefix + 'gen_dynamics', routine, False)}\n{{\n    VD w[{work}];\n"
             + "\n".join(calls) + "\n}\n")
     return "\n".join(parts) + "\n" + main
-
-
-def _difference(first: str, products) -> str:
-    return first + "".join(f" - {a}*{b}" for a, b in products)
 
 
 def wide_ldlt(prefix: str, ndof: int) -> str:
