@@ -56,11 +56,9 @@ def scaled_agreement(xdd, expected_xdd, inertia):
     return relative_error(xdd / s, expected_xdd / s), bound
 
 
-@pytest.mark.parametrize("name", ["flexible_2link", "spatial_rigid_4link"])
-def test_articulated_accel_equals_lagrange(name, request, articulated, lagrange, rng):
-    robot = request.getfixturevalue(name)
-    model, reference = articulated(robot), lagrange(robot)
-    assert "chain" in routine_ops(model)
+def assert_accel_solves(model, reference, robot, rng):
+    """At STATES random states, the model's accelerations solve the reference's I xdd = Re within the
+    bound of :func:`scaled_agreement`."""
     for _ in range(STATES):
         x, xd = random_state(robot, rng)
         tau = rng.uniform(-1.0, 1.0, robot.n_links)
@@ -70,18 +68,20 @@ def test_articulated_accel_equals_lagrange(name, request, articulated, lagrange,
         assert error < bound
 
 
+@pytest.mark.parametrize("name", ["flexible_2link", "spatial_rigid_4link"])
+def test_articulated_accel_equals_lagrange(name, request, articulated, lagrange, rng):
+    robot = request.getfixturevalue(name)
+    model, reference = articulated(robot), lagrange(robot)
+    assert "chain" in routine_ops(model)
+    assert_accel_solves(model, reference, robot, rng)
+
+
 def test_articulated_accel_equals_assembled_solve(flexible_2link, articulated, rng):
     """Stiffening, an elastic joint and reduced rotors: the chain path against the same model's I, Re."""
     robot = replace(elastic_reduced(flexible_2link), geometric_stiffening=True)
     model = articulated(robot)
     assert "chain" in routine_ops(model) and "m2" in model.coordinates
-    for _ in range(STATES):
-        x, xd = random_state(robot, rng)
-        tau = rng.uniform(-1.0, 1.0, robot.n_links)
-        inertia = model.mass_matrix(x)
-        error, bound = scaled_agreement(model.accel(x, xd, tau), np.linalg.solve(inertia, model.rhs(x, xd, tau)),
-                                        inertia)
-        assert error < bound
+    assert_accel_solves(model, model, robot, rng)
 
 
 def test_long_arms_take_the_articulated_solve():
