@@ -3,6 +3,7 @@ write them: which files, what each panel holds, where the statistics sit."""
 from __future__ import annotations
 
 import shutil
+import sys
 
 import numpy as np
 import pytest
@@ -75,9 +76,26 @@ def test_the_animation_formats_are_named(spatial_run, tmp_path):
     model, dense, _ = spatial_run
     with pytest.raises(ValueError, match=r"arm\.avi: the animation is written as \.gif or \.mp4, not '\.avi'"):
         animate(model, dense, tmp_path / "arm.avi")
-    if shutil.which("ffmpeg") is None:
-        with pytest.raises(ValueError, match=r"MP4 needs the ffmpeg program, which is not installed"):
-            animate(model, dense, tmp_path / "arm.mp4")
+
+
+def test_without_any_ffmpeg_an_mp4_is_refused_with_the_way_to_get_one(spatial_run, tmp_path, monkeypatch):
+    model, dense, _ = spatial_run
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)    # import fails, as when not installed
+    with pytest.raises(ValueError, match=r"arm\.mp4: MP4 needs an ffmpeg program: none is on the PATH and "
+                                         r"imageio-ffmpeg is not installed \(pip install 'flexarm\[video\]'"):
+        animate(model, dense, tmp_path / "arm.mp4")
+    assert not (tmp_path / "arm.mp4").exists()
+
+
+def test_the_animation_is_an_mp4_with_the_video_extras_ffmpeg(spatial_run, tmp_path, monkeypatch):
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="the video extra (part of the test extra)")
+    model, dense, _ = spatial_run
+    monkeypatch.setattr(shutil, "which", lambda name: None)    # the bundled program, not one on the PATH
+    path = animate(model, dense, tmp_path / "arm.mp4", exaggeration=20.0, fps=50)
+    frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(path))
+    assert frames == 6                  # t = 0, 0.02, ..., 0.1 s at 50 frames per second, as the GIF
+    assert seconds == pytest.approx(0.12, abs=0.021)   # 6 frames of 20 ms (container rounding)
 
 
 def test_bode_and_mode_shape_figures_show_the_linear_model(built_model):

@@ -1,8 +1,9 @@
-"""An animation of the deformed arm along a simulation result (GIF, or MP4 when ffmpeg is there).
+"""An animation of the deformed arm along a simulation result (GIF, or MP4 with an ffmpeg program).
 
 In: a model, a :class:`~flexarm.results.SimulationResult` of it, an output path. Out: the file,
-written with matplotlib's writers (``PillowWriter`` for ``.gif``, ``FFMpegWriter`` for ``.mp4``,
-which needs the ffmpeg program: without it, an error that says so). Each frame draws every link's
+written with matplotlib's writers (``PillowWriter`` for ``.gif``, ``FFMpegWriter`` for ``.mp4``).
+MP4 needs an ffmpeg program: the one on the PATH, else the one the ``video`` extra's imageio-ffmpeg
+wheel bundles; without either, an error that says how to get one. Each frame draws every link's
 deformed centre line (:mod:`flexarm.drawing`) with its deflections exaggerated by a stated factor,
 the undeformed links (the same joint angles) in grey and the time. Frames are taken at ``fps`` per
 second of simulated time divided by ``slow_motion``, each from the nearest sample of the result (give
@@ -19,7 +20,7 @@ from .drawing import ArmGeometry
 from .plots import require_matplotlib
 from .progress import Progress
 
-WRITERS = {".gif": "pillow", ".mp4": "ffmpeg"}
+WRITERS = {".gif": "PillowWriter", ".mp4": "FFMpegWriter"}   # classes of matplotlib.animation
 
 
 def animate(model, result, path, *, exaggeration=None, fps=25, slow_motion=1.0, progress=None) -> Path:
@@ -45,10 +46,10 @@ def animate(model, result, path, *, exaggeration=None, fps=25, slow_motion=1.0, 
     writer_name = WRITERS.get(path.suffix.lower())
     if writer_name is None:
         raise ValueError(f"{path}: the animation is written as .gif or .mp4, not {path.suffix!r}")
-    if writer_name == "ffmpeg" and shutil.which("ffmpeg") is None:
-        raise ValueError(f"{path}: MP4 needs the ffmpeg program, which is not installed; write a .gif")
+    ffmpeg = ffmpeg_program(path) if writer_name == "FFMpegWriter" else None
     if not (fps > 0 and slow_motion > 0):
         raise ValueError(f"fps and slow_motion must be positive, got {fps!r} and {slow_motion!r}")
+    import matplotlib
     from matplotlib import animation
 
     geometry = ArmGeometry(model)
@@ -56,14 +57,35 @@ def animate(model, result, path, *, exaggeration=None, fps=25, slow_motion=1.0, 
     frames = _frame_indices(result.t, fps / slow_motion)
     fig, ax, lines = _stage(model, geometry, result, factor)
     plt = _pyplot()
-    writer = animation.writers[writer_name](fps=fps)
-    with Progress(f"animation {path.name}", enabled=progress) as bar, writer.saving(fig, str(path), dpi=100):
-        for n, k in enumerate(frames):
-            _draw(geometry, result, k, factor, lines)
-            writer.grab_frame()
-            bar.update(f"frame {n + 1}/{len(frames)}")
+    with matplotlib.rc_context({"animation.ffmpeg_path": ffmpeg} if ffmpeg else {}):
+        writer = getattr(animation, writer_name)(fps=fps)
+        with Progress(f"animation {path.name}", enabled=progress) as bar, writer.saving(fig, str(path), dpi=100):
+            for n, k in enumerate(frames):
+                _draw(geometry, result, k, factor, lines)
+                writer.grab_frame()
+                bar.update(f"frame {n + 1}/{len(frames)}")
     plt.close(fig)
     return path
+
+
+def ffmpeg_program(path=None) -> str:
+    """The ffmpeg that writes MP4: the PATH's, else imageio-ffmpeg's bundled binary (``flexarm[video]``).
+
+    Raises ValueError, naming ``path`` when given, when there is neither.
+    """
+    found = shutil.which("ffmpeg")
+    if found:
+        return found
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        where = f"{path}: " if path is not None else ""
+        raise ValueError(f"{where}MP4 needs an ffmpeg program: none is on the PATH and imageio-ffmpeg is not "
+                         "installed (pip install 'flexarm[video]' bundles one); or write a .gif") from None
+    try:
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except RuntimeError as error:   # a wheel without its binary, or one for another platform
+        raise ValueError(f"MP4 needs an ffmpeg program: imageio-ffmpeg has none here ({error})") from error
 
 
 def auto_exaggeration(model, geometry, result) -> float:

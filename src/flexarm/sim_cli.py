@@ -126,7 +126,8 @@ def _parser():
     parser.add_argument("--animate", action="store_true",
                         help="also write an animation of the deformed arm, arm.gif (see --animation)")
     parser.add_argument("--animation", type=Path, metavar="FILE",
-                        help="the animation's file, .gif or .mp4 (MP4 needs ffmpeg); implies --animate")
+                        help="the animation's file, .gif or .mp4 (MP4 needs ffmpeg, or the video "
+                             "extra); implies --animate")
     parser.add_argument("--exaggeration", type=float,
                         help="factor on the deflections in the animation (default: automatic, stated)")
     parser.add_argument("--kinematics", metavar="OUTPUTS",
