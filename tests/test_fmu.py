@@ -8,6 +8,7 @@ The C and C++ programs that use the emitted header and the FMU's functions are i
 """
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import tomllib
@@ -95,7 +96,7 @@ def test_fmpy_finds_no_problem(robot_name, request, exported):
 def test_fmu_carries_sources_headers_and_licence(exported):
     model, path = exported(flexarm.default_robot())
     names = zipfile.ZipFile(path).namelist()
-    binary = f"binaries/linux64/{model.c_prefix.rstrip('_')}.so"
+    binary = f"binaries/linux64/{fmpy.read_model_description(str(path)).coSimulation.modelIdentifier}.so"
     assert binary in names and "modelDescription.xml" in names
     assert "documentation/licenses/fmi2_LICENSE.txt" in names
     for header in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):
@@ -113,6 +114,39 @@ def test_a_second_export_reuses_the_cached_binary(exported, tmp_path):
     flexarm.export_fmu(model, tmp_path / "again.fmu", progress=messages.append)
     assert any(m.startswith("cache hit") for m in messages)
     assert not any(m.startswith("compiling") for m in messages)
+
+
+def _model_identifiers(path) -> tuple[str, str]:
+    description = fmpy.read_model_description(str(path))
+    return description.modelExchange.modelIdentifier, description.coSimulation.modelIdentifier
+
+
+def test_two_models_of_one_name_have_two_model_identifiers(exported, tmp_path):
+    """default_robot() and paper_robot() are both named paper-2link but differ (the rotary-inertia
+    convention, another build key); a tool that loads both FMUs must not find one library name."""
+    (default, default_path), (paper, paper_path) = exported(flexarm.default_robot()), exported(paper_robot())
+    assert default.robot.name == paper.robot.name and default.info.key != paper.info.key
+    (default_id, default_cs), (paper_id, paper_cs) = _model_identifiers(default_path), _model_identifiers(paper_path)
+    assert default_id == default_cs and paper_id == paper_cs
+    assert default_id != paper_id
+    for name in (default_id, paper_id):
+        assert re.fullmatch(r"fa_paper_2link_[0-9a-f]{8}", name) and name.isidentifier()
+    again = flexarm.export_fmu(paper, tmp_path / "again.fmu")
+    assert _model_identifiers(again) == (paper_id, paper_id)   # the same model, the same identifier
+
+
+def test_a_model_with_other_parameter_values_has_another_identifier(exported):
+    """Same structure and build key, other start values in the binary: another GUID, another identifier."""
+    model, _ = exported(flexarm.default_robot())
+    under_gravity = model.with_parameters(replace(model.robot, gravity=(0.0, -9.81, 0.0)))
+    assert under_gravity.info.key == model.info.key
+
+    def model_identifier(m):
+        variables = flexarm.fmu.fmu_variables(m)
+        return flexarm.fmu.identifier(m, flexarm.fmu._guid(m, variables, flexarm.fmu.DEFAULT_RTOL,
+                                                          flexarm.fmu.DEFAULT_ATOL))
+    assert model_identifier(under_gravity) != model_identifier(model)
+    assert model_identifier(model) == _model_identifiers(exported(flexarm.default_robot())[1])[0]
 
 
 # --- Must-show 2: FMPy on the paper's experiment -----------------------------------------------

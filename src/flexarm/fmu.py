@@ -225,9 +225,13 @@ def _check_names(variables) -> None:
         seen.add(variable.name)
 
 
-def identifier(model) -> str:
-    """The FMU's modelIdentifier: the model's C prefix without its trailing '_', e.g. ``fa_paper_2link``."""
-    return c_prefix(model.robot.name).rstrip("_")
+def identifier(model, guid: str) -> str:
+    """The FMU's modelIdentifier (the name of its shared library): the model's C prefix and the first
+    8 hex digits of its GUID, e.g. ``fa_paper_2link_1f0c9a3e``. Robots may share a name (the paper's
+    arm in both rotary-inertia conventions); a tool that loads two FMUs of one identifier mixes up
+    their libraries, so the identifier follows the GUID: another model, another identifier; the same
+    export, the same identifier. A C identifier and an FMI modelIdentifier (letters, digits, '_')."""
+    return c_prefix(model.robot.name) + guid.strip("{}").replace("-", "")[:8]
 
 
 def fmi_platform() -> str:
@@ -280,7 +284,7 @@ def wrapper_source(model, variables, guid: str) -> str:
                           for name, value in zip(model.parameter_names, model.parameters))
     tolerances = {v.kind: v.start for v in variables if v.kind in ("RTOL", "ATOL")}
     return Template(_template("fmu.c.tmpl")).substitute(
-        version=__version__, name=model.robot.name, key=model.info.key, identifier=identifier(model),
+        version=__version__, name=model.robot.name, key=model.info.key, identifier=identifier(model, guid),
         prefix=model.c_prefix, header_name=header_name, n_variables=len(variables), guid=guid,
         variable_table=table, n_deflections_plus_one=len(first), deflection_first=", ".join(map(str, first)),
         n_deflection_modes=max(len(modes), 1), deflection_modes=", ".join(map(str, modes)) or "0",
@@ -302,7 +306,7 @@ def _c_double(value: float) -> str:
 def fmu_sources(model, variables, guid: str) -> CSources:
     """Every C file and header of the FMU's binary: the model's and the FMI wrapper."""
     header_name, header, sources = _model_files(model)
-    wrapper = (identifier(model) + "_fmi2.c", wrapper_source(model, variables, guid))
+    wrapper = (identifier(model, guid) + "_fmi2.c", wrapper_source(model, variables, guid))
     headers = tuple((name, _template(name)) for name in FMI_HEADERS)
     return CSources(name=model.robot.name, header_name=header_name, header=header,
                     sources=(*sources, wrapper), cdef="", headers=headers)
@@ -314,7 +318,7 @@ def _units_used(variables) -> list[str]:
 
 def model_description(model, variables, guid: str, source_files) -> str:
     """The text of modelDescription.xml (FMI 2.0) for ``variables``."""
-    name = identifier(model)
+    name = identifier(model, guid)
     root = ET.Element("fmiModelDescription", fmiVersion="2.0", modelName=model.robot.name, guid=guid,
                       description=f"flexarm model of the arm {model.robot.name!r}: {model.n_links} links, "
                                   f"{model.ndof} coordinates ({', '.join(model.coordinates)})",
@@ -427,7 +431,7 @@ def export_fmu(model, path, *, build_dir=None, options: CompilerOptions | None =
     texts = [sources.header, *(t for _, t in sources.sources), *(t for _, t in sources.headers)]
     material = {"fmu_sources": hashlib.sha256("\0".join(texts).encode()).hexdigest()}
     root = Path(build_dir) if build_dir is not None else model.info.directory.parent
-    built = build_library(f"{model.robot.name}-fmu", identifier(model), material, lambda: sources, root,
+    built = build_library(f"{model.robot.name}-fmu", identifier(model, guid), material, lambda: sources, root,
                           options, progress)
     description = model_description(model, variables, guid, [name for name, _ in sources.sources])
     path.parent.mkdir(parents=True, exist_ok=True)
