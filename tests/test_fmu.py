@@ -435,3 +435,67 @@ def test_in_range_parameters_are_taken_and_described_with_their_bounds(drive_fmu
     fmu.enterInitializationMode()
     assert fmu.getReal([refs["taumax1"], refs["b1"], refs["theta01"]]) == [np.inf, 0.0, -np.pi]
     fmu.freeInstance()
+
+
+def _errors(messages) -> list[str]:
+    return [m[2] for m in messages if isinstance(m, tuple) and m[0] == 3]   # fmi2Error
+
+
+def test_a_breakaway_torque_tuned_below_the_coulomb_friction_fails_initialisation(drive_fmu):
+    """taus1 >= tauc1 (Joint's rule) is checked where the FMU evaluates, not in fmi2SetReal: the
+    tuned pair is refused on leaving initialisation, naming both parameters."""
+    model, path = drive_fmu
+    messages = []
+    fmu, refs = _instance(path, "CoSimulation", logger=messages)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.setReal([refs["taus1"]], [0.01])            # below tauc1 = 0.02: taken, checked later
+    with pytest.raises(FMICallException):
+        fmu.exitInitializationMode()
+    assert _errors(messages)[-1] == (
+        "fmi2ExitInitializationMode: taus1 = 0.01 is below tauc1 = 0.02: the breakaway torque must be at "
+        "least the Coulomb friction: below it the friction would rise away from rest, not fall as a "
+        "Stribeck curve does")
+    fmu.freeInstance()
+
+
+def test_the_friction_pair_may_be_tuned_one_at_a_time_and_is_checked_before_a_step(drive_fmu):
+    model, path = drive_fmu
+    messages = []
+    fmu, refs = _instance(path, "CoSimulation", logger=messages)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.setReal([refs["tauc1"]], [0.1])             # above taus1 = 0.05 for now
+    fmu.setReal([refs["taus1"]], [0.2])             # the pair is ordered again
+    fmu.setReal([refs["tau1"]], [0.5])
+    fmu.doStep(0.0, 0.01)
+    fmu.setReal([refs["tauc1"]], [0.3])             # above taus1 = 0.2 at the step
+    with pytest.raises(FMICallException, match=r"fmi2DoStep failed with status 3 \(error\)"):
+        fmu.doStep(0.01, 0.01)
+    assert _errors(messages)[-1].startswith("fmi2DoStep: taus1 = 0.20000000000000001 is below tauc1 = "
+                                            "0.29999999999999999: the breakaway torque must be at least")
+    assert fmu.getReal([refs["time"]]) == [0.01]    # the refused step did not advance
+    fmu.freeInstance()
+
+
+def test_model_exchange_checks_the_friction_pair_at_the_derivatives(drive_fmu):
+    model, path = drive_fmu
+    messages = []
+    fmu, refs = _instance(path, "ModelExchange", logger=messages)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.setReal([refs["tauc1"]], [0.06])            # in event mode, above taus1 = 0.05
+    fmu.enterContinuousTimeMode()
+    derivatives = (fmpy.fmi2.fmi2Real * (2 * model.ndof))()
+    with pytest.raises(FMICallException):
+        fmu.getDerivatives(derivatives, 2 * model.ndof)
+    assert _errors(messages)[-1].startswith("fmi2GetDerivatives: taus1 = 0.050000000000000003 is below "
+                                            "tauc1 = 0.059999999999999998: the breakaway torque")
+    fmu.freeInstance()
+
+
+def test_only_joints_with_stribeck_friction_have_the_ordering(drive_fmu, exported):
+    assert [(o.high_name, o.low_name) for o in flexarm.fmu.orderings(drive_fmu[0])] == [("taus1", "tauc1")]
+    assert flexarm.fmu.orderings(exported(flexarm.default_robot())[0]) == ()

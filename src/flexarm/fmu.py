@@ -150,6 +150,39 @@ TUNABLE_RANGES = {
 A joint stiffness stays positive: 0 would be a rigid joint, another structure."""
 
 
+TUNABLE_ORDERINGS = (
+    ("taus{i}", "tauc{i}", "the breakaway torque must be at least the Coulomb friction: below it the "
+     "friction would rise away from rest, not fall as a Stribeck curve does"),)
+"""(kind, kind, rule): tunable parameters of one joint whose values the robot description orders (the
+first >= the second, as :class:`~flexarm.robot.Joint` checks them). fmi2SetReal takes them one at a
+time, so the FMU checks the pair where it evaluates (leaving initialisation, each step, each
+derivative) rather than on each set."""
+
+
+@dataclass(frozen=True)
+class Ordering:
+    """One ordered pair of entries of p: ``p[high] >= p[low]``, or fmi2Error with ``rule``."""
+
+    high: int
+    low: int
+    high_name: str
+    low_name: str
+    rule: str
+
+
+def orderings(model) -> tuple[Ordering, ...]:
+    """The :data:`TUNABLE_ORDERINGS` of every joint whose entries are both in the model's p."""
+    table, pairs = parameter_table(model.structure), []
+    for link in range(1, model.n_links + 1):
+        for high, low, rule in TUNABLE_ORDERINGS:
+            try:
+                positions = table.position(high, link), table.position(low, link)
+            except ValueError:        # the joint has no such pair (no Stribeck friction)
+                continue
+            pairs.append(Ordering(*positions, *(table.entries[k].name for k in positions), rule))
+    return tuple(pairs)
+
+
 def _deflections(model) -> list[tuple[int, str, tuple[int, ...]]]:
     """(link, family, coordinate indices) of each link's modes of each family it has."""
     rows = []
@@ -283,12 +316,16 @@ def wrapper_source(model, variables, guid: str) -> str:
     defaults = "\n".join(f"    {_number(value)}, /* {name} */"
                           for name, value in zip(model.parameter_names, model.parameters))
     tolerances = {v.kind: v.start for v in variables if v.kind in ("RTOL", "ATOL")}
+    ordered = orderings(model)
+    ordering_table = ",\n".join(f'    {{{o.high}, {o.low}, "{o.high_name}", "{o.low_name}", "{o.rule}"}}'
+                                for o in ordered)
     return Template(_template("fmu.c.tmpl")).substitute(
         version=__version__, name=model.robot.name, key=model.info.key, identifier=identifier(model, guid),
         prefix=model.c_prefix, header_name=header_name, n_variables=len(variables), guid=guid,
         variable_table=table, n_deflections_plus_one=len(first), deflection_first=", ".join(map(str, first)),
         n_deflection_modes=max(len(modes), 1), deflection_modes=", ".join(map(str, modes)) or "0",
-        default_parameters=defaults or "    0.0 /* no parameters */",
+        default_parameters=defaults or "    0.0 /* no parameters */", n_orderings=len(ordered),
+        n_ordering_rows=max(len(ordered), 1), ordering_table=ordering_table or '    {0, 0, "", "", ""}',
         rtol=_number(tolerances["RTOL"]), atol=_number(tolerances["ATOL"]))
 
 
