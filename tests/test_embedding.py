@@ -352,7 +352,8 @@ def test_the_fmu_binary_loads_in_a_program_without_python(arm, tmp_path):
     (tmp_path / "loader.c").write_text(LOADER)
     subprocess.run(["gcc", "-std=c99", "-I", str(sources), str(tmp_path / "loader.c"), "-ldl", "-o",
                     str(tmp_path / "loader")], check=True, capture_output=True)
-    binary = sources.parent / "binaries" / "linux64" / f"{model.c_prefix.rstrip('_')}.so"
+    identifier = fmpy.read_model_description(str(path)).coSimulation.modelIdentifier
+    binary = sources.parent / "binaries" / "linux64" / f"{identifier}.so"
     run = subprocess.run([str(tmp_path / "loader"), str(binary)], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "2.0"
