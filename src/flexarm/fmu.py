@@ -260,7 +260,7 @@ def _check_names(variables) -> None:
 
 def identifier(model, guid: str) -> str:
     """The FMU's modelIdentifier (the name of its shared library): the model's C prefix and the first
-    8 hex digits of its GUID, e.g. ``fa_paper_2link_1f0c9a3e``. Robots may share a name (the paper's
+    8 hex digits of its GUID, e.g. ``fa_paper_2link_1429a200``. Robots may share a name (the paper's
     arm in both rotary-inertia conventions); a tool that loads two FMUs of one identifier mixes up
     their libraries, so the identifier follows the GUID: another model, another identifier; the same
     export, the same identifier. A C identifier and an FMI modelIdentifier (letters, digits, '_')."""
