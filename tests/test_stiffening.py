@@ -40,6 +40,7 @@ from flexarm.structure import structure_of
 from reference import assert_equals_lagrange, random_state, relative_error, undamped
 from reference.lagrange import gauss_points
 from test_dynamics import energy_run, initial_state, torque
+from test_elastic_joints import elastic
 
 pytestmark = pytest.mark.compiles
 
@@ -189,3 +190,34 @@ def test_gen_arm_stiffening_option_builds_the_stiffened_structure(tmp_path, caps
     manifest = json.loads((location / "manifest.json").read_text())
     assert manifest["key_document"]["key_material"]["structure"]["geometric_stiffening"] is True
     assert flexarm.load(location).robot.geometric_stiffening is True
+
+
+@pytest.fixture(scope="module")
+def stiffened_rotors(flexible_1link, planar_rigid_2link):
+    """The complete rotor model on a stiffened link: link 1 bends (2 y modes) under geometric
+    stiffening and carries the geared rotor of elastic joint 2 (a rigid link 2 after it), joint 1 has
+    a geared rotor on the base, both with friction. On one link alone the complete model is the
+    reduced one (a rotor on the base spins at N qd_1 either way); here the rotor of joint 2 spins with
+    the tip frame of link 1, which the stiffening turns to second order."""
+    link1 = replace(flexible_1link.links[0], modes=ModeCounts(y=2))
+    robot = replace(flexible_1link, name="ref_stiffened_rotors", links=(link1, planar_rigid_2link.links[1]),
+                    joints=(flexible_1link.joints[0], planar_rigid_2link.joints[1]))
+    return replace(elastic(robot, "complete", joints=(1,)), geometric_stiffening=True)
+
+
+def test_complete_rotors_on_a_stiffened_link_equal_lagrange(stiffened_rotors, built_model, lagrange, rng):
+    """``I``, ``Re`` (torques beyond joint 1's limit half of the time) and the energies to 1e-12."""
+    model, reference = built_model(stiffened_rotors), lagrange(stiffened_rotors)
+    assert model.coordinates == reference.coordinates == ("q1", "d1_y1", "d1_y2", "q2", "m2")
+    assert_equals_lagrange(model, reference, stiffened_rotors, rng, STATES, torque=1.4, deflection=0.025,
+                           velocity_part=True, energy=True)
+
+
+def test_the_rotor_and_the_stiffening_both_matter_there(stiffened_rotors, lagrange, rng):
+    """The reference's I without the stiffening and with reduced rotors differs from its I by far
+    more than the 1e-12 above (the comparison can fail; measured 0.48 and 0.024)."""
+    x, _ = random_state(stiffened_rotors, rng, deflection=0.025)
+    expected = lagrange(stiffened_rotors).mass_matrix(x)
+    for other in (replace(stiffened_rotors, geometric_stiffening=False),
+                  replace(stiffened_rotors, rotor_model="reduced")):
+        assert relative_error(lagrange(other).mass_matrix(x), expected) > 1e-3
