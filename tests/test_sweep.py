@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -217,8 +218,29 @@ def test_killed_worker_loses_nothing(arm, client):
     table = run_sweep(arm, scheduler=client, chunk_size=1, on_chunk=kill_a_busy_worker)
     assert killed["keys"], "the killed worker was running a task"
     assert_matches_serial(arm, table)
-    client.wait_for_workers(2, timeout=60)     # the nanny restarted it
-    assert killed["pid"] not in client.run(os.getpid).values()
+    wait_for_restart(client, killed["pid"])
+
+
+RESTART_DEADLINE = 900.0
+"""Seconds a nanny may take to restart a killed worker, a safety net against a hang only: the restart
+takes seconds on an idle machine but took over 60 s at load 26 (a fixed 60 s wait flaked); the wait
+ends as soon as the worker is back, and fails at once when its nanny gives up."""
+
+
+def wait_for_restart(client, killed_pid):
+    """Wait until the cluster has its two workers again, none of them the killed process, failing as
+    soon as a nanny stops restarting (closed or failed) or after :data:`RESTART_DEADLINE`."""
+    from distributed.core import Status
+    deadline = time.monotonic() + RESTART_DEADLINE
+    while True:
+        nannies = {name: nanny.status for name, nanny in client.cluster.workers.items()}
+        assert all(status in (Status.running, Status.starting) for status in nannies.values()), \
+            f"a nanny stopped restarting its worker: {nannies}"
+        pids = client.run(os.getpid)
+        if len(pids) == 2 and killed_pid not in pids.values():
+            return
+        assert time.monotonic() < deadline, f"no restarted worker after {RESTART_DEADLINE} s: {pids}"
+        time.sleep(0.5)
 
 
 SPEC = """
