@@ -8,6 +8,7 @@ The C and C++ programs that use the emitted header and the FMU's functions are i
 """
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import tomllib
@@ -95,7 +96,7 @@ def test_fmpy_finds_no_problem(robot_name, request, exported):
 def test_fmu_carries_sources_headers_and_licence(exported):
     model, path = exported(flexarm.default_robot())
     names = zipfile.ZipFile(path).namelist()
-    binary = f"binaries/linux64/{model.c_prefix.rstrip('_')}.so"
+    binary = f"binaries/linux64/{fmpy.read_model_description(str(path)).coSimulation.modelIdentifier}.so"
     assert binary in names and "modelDescription.xml" in names
     assert "documentation/licenses/fmi2_LICENSE.txt" in names
     for header in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"):
@@ -113,6 +114,39 @@ def test_a_second_export_reuses_the_cached_binary(exported, tmp_path):
     flexarm.export_fmu(model, tmp_path / "again.fmu", progress=messages.append)
     assert any(m.startswith("cache hit") for m in messages)
     assert not any(m.startswith("compiling") for m in messages)
+
+
+def _model_identifiers(path) -> tuple[str, str]:
+    description = fmpy.read_model_description(str(path))
+    return description.modelExchange.modelIdentifier, description.coSimulation.modelIdentifier
+
+
+def test_two_models_of_one_name_have_two_model_identifiers(exported, tmp_path):
+    """default_robot() and paper_robot() are both named paper-2link but differ (the rotary-inertia
+    convention, another build key); a tool that loads both FMUs must not find one library name."""
+    (default, default_path), (paper, paper_path) = exported(flexarm.default_robot()), exported(paper_robot())
+    assert default.robot.name == paper.robot.name and default.info.key != paper.info.key
+    (default_id, default_cs), (paper_id, paper_cs) = _model_identifiers(default_path), _model_identifiers(paper_path)
+    assert default_id == default_cs and paper_id == paper_cs
+    assert default_id != paper_id
+    for name in (default_id, paper_id):
+        assert re.fullmatch(r"fa_paper_2link_[0-9a-f]{8}", name) and name.isidentifier()
+    again = flexarm.export_fmu(paper, tmp_path / "again.fmu")
+    assert _model_identifiers(again) == (paper_id, paper_id)   # the same model, the same identifier
+
+
+def test_a_model_with_other_parameter_values_has_another_identifier(exported):
+    """Same structure and build key, other start values in the binary: another GUID, another identifier."""
+    model, _ = exported(flexarm.default_robot())
+    under_gravity = model.with_parameters(replace(model.robot, gravity=(0.0, -9.81, 0.0)))
+    assert under_gravity.info.key == model.info.key
+
+    def model_identifier(m):
+        variables = flexarm.fmu.fmu_variables(m)
+        return flexarm.fmu.identifier(m, flexarm.fmu._guid(m, variables, flexarm.fmu.DEFAULT_RTOL,
+                                                          flexarm.fmu.DEFAULT_ATOL))
+    assert model_identifier(under_gravity) != model_identifier(model)
+    assert model_identifier(model) == _model_identifiers(exported(flexarm.default_robot())[1])[0]
 
 
 # --- Must-show 2: FMPy on the paper's experiment -----------------------------------------------
@@ -401,3 +435,67 @@ def test_in_range_parameters_are_taken_and_described_with_their_bounds(drive_fmu
     fmu.enterInitializationMode()
     assert fmu.getReal([refs["taumax1"], refs["b1"], refs["theta01"]]) == [np.inf, 0.0, -np.pi]
     fmu.freeInstance()
+
+
+def _errors(messages) -> list[str]:
+    return [m[2] for m in messages if isinstance(m, tuple) and m[0] == 3]   # fmi2Error
+
+
+def test_a_breakaway_torque_tuned_below_the_coulomb_friction_fails_initialisation(drive_fmu):
+    """taus1 >= tauc1 (Joint's rule) is checked where the FMU evaluates, not in fmi2SetReal: the
+    tuned pair is refused on leaving initialisation, naming both parameters."""
+    model, path = drive_fmu
+    messages = []
+    fmu, refs = _instance(path, "CoSimulation", logger=messages)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.setReal([refs["taus1"]], [0.01])            # below tauc1 = 0.02: taken, checked later
+    with pytest.raises(FMICallException):
+        fmu.exitInitializationMode()
+    assert _errors(messages)[-1] == (
+        "fmi2ExitInitializationMode: taus1 = 0.01 is below tauc1 = 0.02: the breakaway torque must be at "
+        "least the Coulomb friction: below it the friction would rise away from rest, not fall as a "
+        "Stribeck curve does")
+    fmu.freeInstance()
+
+
+def test_the_friction_pair_may_be_tuned_one_at_a_time_and_is_checked_before_a_step(drive_fmu):
+    model, path = drive_fmu
+    messages = []
+    fmu, refs = _instance(path, "CoSimulation", logger=messages)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.setReal([refs["tauc1"]], [0.1])             # above taus1 = 0.05 for now
+    fmu.setReal([refs["taus1"]], [0.2])             # the pair is ordered again
+    fmu.setReal([refs["tau1"]], [0.5])
+    fmu.doStep(0.0, 0.01)
+    fmu.setReal([refs["tauc1"]], [0.3])             # above taus1 = 0.2 at the step
+    with pytest.raises(FMICallException, match=r"fmi2DoStep failed with status 3 \(error\)"):
+        fmu.doStep(0.01, 0.01)
+    assert _errors(messages)[-1].startswith("fmi2DoStep: taus1 = 0.20000000000000001 is below tauc1 = "
+                                            "0.29999999999999999: the breakaway torque must be at least")
+    assert fmu.getReal([refs["time"]]) == [0.01]    # the refused step did not advance
+    fmu.freeInstance()
+
+
+def test_model_exchange_checks_the_friction_pair_at_the_derivatives(drive_fmu):
+    model, path = drive_fmu
+    messages = []
+    fmu, refs = _instance(path, "ModelExchange", logger=messages)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.setReal([refs["tauc1"]], [0.06])            # in event mode, above taus1 = 0.05
+    fmu.enterContinuousTimeMode()
+    derivatives = (fmpy.fmi2.fmi2Real * (2 * model.ndof))()
+    with pytest.raises(FMICallException):
+        fmu.getDerivatives(derivatives, 2 * model.ndof)
+    assert _errors(messages)[-1].startswith("fmi2GetDerivatives: taus1 = 0.050000000000000003 is below "
+                                            "tauc1 = 0.059999999999999998: the breakaway torque")
+    fmu.freeInstance()
+
+
+def test_only_joints_with_stribeck_friction_have_the_ordering(drive_fmu, exported):
+    assert [(o.high_name, o.low_name) for o in flexarm.fmu.orderings(drive_fmu[0])] == [("taus1", "tauc1")]
+    assert flexarm.fmu.orderings(exported(flexarm.default_robot())[0]) == ()

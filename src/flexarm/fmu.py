@@ -150,6 +150,39 @@ TUNABLE_RANGES = {
 A joint stiffness stays positive: 0 would be a rigid joint, another structure."""
 
 
+TUNABLE_ORDERINGS = (
+    ("taus{i}", "tauc{i}", "the breakaway torque must be at least the Coulomb friction: below it the "
+     "friction would rise away from rest, not fall as a Stribeck curve does"),)
+"""(kind, kind, rule): tunable parameters of one joint whose values the robot description orders (the
+first >= the second, as :class:`~flexarm.robot.Joint` checks them). fmi2SetReal takes them one at a
+time, so the FMU checks the pair where it evaluates (leaving initialisation, each step, each
+derivative) rather than on each set."""
+
+
+@dataclass(frozen=True)
+class Ordering:
+    """One ordered pair of entries of p: ``p[high] >= p[low]``, or fmi2Error with ``rule``."""
+
+    high: int
+    low: int
+    high_name: str
+    low_name: str
+    rule: str
+
+
+def orderings(model) -> tuple[Ordering, ...]:
+    """The :data:`TUNABLE_ORDERINGS` of every joint whose entries are both in the model's p."""
+    table, pairs = parameter_table(model.structure), []
+    for link in range(1, model.n_links + 1):
+        for high, low, rule in TUNABLE_ORDERINGS:
+            try:
+                positions = table.position(high, link), table.position(low, link)
+            except ValueError:        # the joint has no such pair (no Stribeck friction)
+                continue
+            pairs.append(Ordering(*positions, *(table.entries[k].name for k in positions), rule))
+    return tuple(pairs)
+
+
 def _deflections(model) -> list[tuple[int, str, tuple[int, ...]]]:
     """(link, family, coordinate indices) of each link's modes of each family it has."""
     rows = []
@@ -225,9 +258,13 @@ def _check_names(variables) -> None:
         seen.add(variable.name)
 
 
-def identifier(model) -> str:
-    """The FMU's modelIdentifier: the model's C prefix without its trailing '_', e.g. ``fa_paper_2link``."""
-    return c_prefix(model.robot.name).rstrip("_")
+def identifier(model, guid: str) -> str:
+    """The FMU's modelIdentifier (the name of its shared library): the model's C prefix and the first
+    8 hex digits of its GUID, e.g. ``fa_paper_2link_1429a200``. Robots may share a name (the paper's
+    arm in both rotary-inertia conventions); a tool that loads two FMUs of one identifier mixes up
+    their libraries, so the identifier follows the GUID: another model, another identifier; the same
+    export, the same identifier. A C identifier and an FMI modelIdentifier (letters, digits, '_')."""
+    return c_prefix(model.robot.name) + guid.strip("{}").replace("-", "")[:8]
 
 
 def fmi_platform() -> str:
@@ -279,12 +316,16 @@ def wrapper_source(model, variables, guid: str) -> str:
     defaults = "\n".join(f"    {_number(value)}, /* {name} */"
                           for name, value in zip(model.parameter_names, model.parameters))
     tolerances = {v.kind: v.start for v in variables if v.kind in ("RTOL", "ATOL")}
+    ordered = orderings(model)
+    ordering_table = ",\n".join(f'    {{{o.high}, {o.low}, "{o.high_name}", "{o.low_name}", "{o.rule}"}}'
+                                for o in ordered)
     return Template(_template("fmu.c.tmpl")).substitute(
-        version=__version__, name=model.robot.name, key=model.info.key, identifier=identifier(model),
+        version=__version__, name=model.robot.name, key=model.info.key, identifier=identifier(model, guid),
         prefix=model.c_prefix, header_name=header_name, n_variables=len(variables), guid=guid,
         variable_table=table, n_deflections_plus_one=len(first), deflection_first=", ".join(map(str, first)),
         n_deflection_modes=max(len(modes), 1), deflection_modes=", ".join(map(str, modes)) or "0",
-        default_parameters=defaults or "    0.0 /* no parameters */",
+        default_parameters=defaults or "    0.0 /* no parameters */", n_orderings=len(ordered),
+        n_ordering_rows=max(len(ordered), 1), ordering_table=ordering_table or '    {0, 0, "", "", ""}',
         rtol=_number(tolerances["RTOL"]), atol=_number(tolerances["ATOL"]))
 
 
@@ -302,7 +343,7 @@ def _c_double(value: float) -> str:
 def fmu_sources(model, variables, guid: str) -> CSources:
     """Every C file and header of the FMU's binary: the model's and the FMI wrapper."""
     header_name, header, sources = _model_files(model)
-    wrapper = (identifier(model) + "_fmi2.c", wrapper_source(model, variables, guid))
+    wrapper = (identifier(model, guid) + "_fmi2.c", wrapper_source(model, variables, guid))
     headers = tuple((name, _template(name)) for name in FMI_HEADERS)
     return CSources(name=model.robot.name, header_name=header_name, header=header,
                     sources=(*sources, wrapper), cdef="", headers=headers)
@@ -314,7 +355,7 @@ def _units_used(variables) -> list[str]:
 
 def model_description(model, variables, guid: str, source_files) -> str:
     """The text of modelDescription.xml (FMI 2.0) for ``variables``."""
-    name = identifier(model)
+    name = identifier(model, guid)
     root = ET.Element("fmiModelDescription", fmiVersion="2.0", modelName=model.robot.name, guid=guid,
                       description=f"flexarm model of the arm {model.robot.name!r}: {model.n_links} links, "
                                   f"{model.ndof} coordinates ({', '.join(model.coordinates)})",
@@ -427,7 +468,7 @@ def export_fmu(model, path, *, build_dir=None, options: CompilerOptions | None =
     texts = [sources.header, *(t for _, t in sources.sources), *(t for _, t in sources.headers)]
     material = {"fmu_sources": hashlib.sha256("\0".join(texts).encode()).hexdigest()}
     root = Path(build_dir) if build_dir is not None else model.info.directory.parent
-    built = build_library(f"{model.robot.name}-fmu", identifier(model), material, lambda: sources, root,
+    built = build_library(f"{model.robot.name}-fmu", identifier(model, guid), material, lambda: sources, root,
                           options, progress)
     description = model_description(model, variables, guid, [name for name, _ in sources.sources])
     path.parent.mkdir(parents=True, exist_ok=True)
