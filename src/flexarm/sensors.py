@@ -35,7 +35,9 @@ from numbers import Real
 
 import numpy as np
 
-from .modal_integrals import shape_link
+from scipy.special import roots_legendre
+
+from .modal_integrals import quadrature_points, robot_integrals, shape_link
 from .modes import Mode, link_modes
 from .robot import FAMILIES, Robot
 from .structure import structure_of
@@ -45,6 +47,7 @@ MAX_CONDITION = 1.0e10
 beyond it the least-squares modal coordinates amplify the round-off of the strains (1e-16) past 1e-6."""
 
 BRIDGE_ARMS = (1, 2, 4)
+BENDING_STIFFNESS = {"y": "EI_z", "z": "EI_y"}
 STRAIN_UNITS = {"y": "m/m", "z": "m/m", "axial": "m/m", "torsion": "rad"}
 
 
@@ -140,6 +143,106 @@ class GaugeSet:
         sign = 1.0 if self.family == "torsion" else -1.0
         curvature = np.array([m.rotation_d(eta) for m in modes]).reshape(len(modes), eta.size).T
         return sign * self.fibre * curvature
+
+
+@dataclass(frozen=True)
+class LinkLoads:
+    """The loads on one link in one bending plane, for the static correction of its gauges' strain.
+
+    Every value is a number or, for a time history, an array of shape (N,) (one per sample). The
+    signs are the modes' (docs/model.md, "Strain gauges"): a force does work on the deflection W, a
+    moment on the section rotation Psi.
+
+    Attributes
+    ----------
+    link : int
+        1-based link.
+    family : {"y", "z"}
+        The bending plane: forces along y_i (family y) or z_i (family z).
+    tip_force : float or ndarray
+        F [N] at eta = l, along W: the force of the next joint (the outboard links and the payload)
+        on the tip, and the weight and frame inertia of a tip mass that the modes carry.
+    tip_moment : float or ndarray
+        M_t [N m] at eta = l, conjugate to Psi(l) (about z_i for family y, about -y_i for family z).
+    distributed : tuple of (float or ndarray)
+        Coefficients c_0, c_1, ... of the force per length p(eta) = sum_j c_j eta^j [N/m^(j+1)]
+        (gravity and the frame's acceleration give a polynomial of degree 1).
+    distributed_moment : tuple of (float or ndarray)
+        Coefficients of the moment per length m(eta) = sum_j d_j eta^j [N m/m^(j+1)], conjugate to Psi
+        (the section's rotary inertia in an accelerating frame).
+    """
+
+    link: int
+    family: str
+    tip_force: object = 0.0
+    tip_moment: object = 0.0
+    distributed: tuple = ()
+    distributed_moment: tuple = ()
+
+    def __post_init__(self):
+        where = f"LinkLoads(link={self.link!r}, family={self.family!r})"
+        if isinstance(self.link, bool) or not isinstance(self.link, int) or self.link < 1:
+            raise GaugeError(f"{where}.link: must be a 1-based link number, got {self.link!r}")
+        if self.family not in BENDING_STIFFNESS:
+            raise GaugeError(f"{where}.family: the static correction is for bending, one of "
+                             f"{tuple(BENDING_STIFFNESS)}, got {self.family!r}")
+        for name in ("distributed", "distributed_moment"):
+            value = getattr(self, name)
+            if not isinstance(value, (tuple, list)):
+                raise GaugeError(f"{where}.{name}: must be a tuple of polynomial coefficients, got {value!r}")
+            object.__setattr__(self, name, tuple(value))
+        for name, value in self._named_components():
+            array = np.asarray(value, dtype=float) if _numeric(value) else None
+            if array is None or array.ndim > 1 or not np.all(np.isfinite(array)):
+                raise GaugeError(f"{where}.{name}: must be a finite number or an array of shape (N,), "
+                                 f"got {value!r}")
+
+    def _named_components(self):
+        return ([("tip_force", self.tip_force), ("tip_moment", self.tip_moment)]
+                + [(f"distributed[{j}]", c) for j, c in enumerate(self.distributed)]
+                + [(f"distributed_moment[{j}]", d) for j, d in enumerate(self.distributed_moment)])
+
+    def components(self) -> list[np.ndarray]:
+        """The load's values in :func:`unit_load_fields` order, each a float array of shape () or (N,)."""
+        return [np.asarray(value, dtype=float) for _, value in self._named_components()]
+
+
+def _numeric(value) -> bool:
+    try:
+        return np.asarray(value).dtype.kind in "iuf" and not isinstance(value, bool)
+    except (TypeError, ValueError):
+        return False
+
+
+def unit_load_fields(loads: LinkLoads, link, eta: np.ndarray, modes):
+    """The bending moment EI Psi' that each unit load component gives at eta, from the static beam
+    (closed form, the same for Timoshenko and Euler-Bernoulli: the shear does not enter the moment),
+    and its generalised force on each mode.
+
+    For a clamped link with F, M_t at the tip, p(eta) and m(eta) along it, equilibrium of the part
+    beyond eta gives ``EI Psi'(eta) = M_t + F (l - eta) + ∫_eta^l p(s) (s - eta) ds + ∫_eta^l m(s) ds``;
+    the generalised force on mode k is ``F W_k(l) + M_t Psi_k(l) + ∫p W_k + ∫m Psi_k``.
+
+    Returns
+    -------
+    moments : ndarray, shape (components, eta.size)
+    forces : ndarray, shape (components, len(modes))
+    """
+    l = link.length
+    x, w = roots_legendre(quadrature_points(link, modes) + len(loads.distributed) + len(loads.distributed_moment))
+    nodes, weights = l / 2 * (x + 1), l / 2 * w
+    W = np.array([m.displacement(nodes) for m in modes])
+    Psi = np.array([m.rotation(nodes) for m in modes])
+    tip = np.array([m.fields(l) for m in modes])
+    moments = [np.full(eta.shape, 0.0) + (l - eta), np.ones(eta.shape)]
+    forces = [tip[:, 0], tip[:, 3]]
+    for j in range(len(loads.distributed)):
+        moments.append((l ** (j + 2) - eta ** (j + 2)) / (j + 2) - eta * (l ** (j + 1) - eta ** (j + 1)) / (j + 1))
+        forces.append(W @ (weights * nodes ** j))
+    for j in range(len(loads.distributed_moment)):
+        moments.append((l ** (j + 1) - eta ** (j + 1)) / (j + 1))
+        forces.append(Psi @ (weights * nodes ** j))
+    return np.array(moments), np.array(forces)
 
 
 @dataclass(frozen=True)
@@ -259,28 +362,96 @@ class StrainGauges:
             start += len(g.positions)
         raise GaugeError(f"rows_of: {gauges!r} is not one of this StrainGauges' gauge sets")
 
-    def strain(self, x) -> np.ndarray:
-        """The gauges' strains at x of shape (ndof,) or (N, ndof): shape (gauges,) or (N, gauges)."""
+    def strain(self, x, loads=()) -> np.ndarray:
+        """The gauges' strains at x of shape (ndof,) or (N, ndof): shape (gauges,) or (N, gauges).
+
+        Without ``loads``: the modal strain S x. With a sequence of :class:`LinkLoads` (numbers, or
+        arrays of shape (N,) along a history): S x plus their :meth:`static_correction`, the strain the
+        truncated modes miss (docs/model.md, "Strain gauges": the mode-acceleration method).
+        """
         x = np.asarray(x, dtype=float)
         if x.shape[-1:] != (self.ndof,) or x.ndim > 2:
             raise ValueError(f"x must have shape ({self.ndof},) or (N, {self.ndof}), got {x.shape}")
-        return x @ self.matrix.T
+        modal = x @ self.matrix.T
+        if not loads:
+            return modal
+        correction = self.static_correction(loads)
+        if correction.ndim == 2 and correction.shape[0] != (x.shape[0] if x.ndim == 2 else None):
+            raise GaugeError(f"strain: the loads are a history of {correction.shape[0]} samples, x has "
+                             f"shape {x.shape}")
+        return modal + correction
 
-    def bridge_output(self, x) -> np.ndarray:
-        """V_out / V_ex of every gauge's bridge at x (module docstring); every set needs a gauge_factor."""
+    def static_correction(self, loads) -> np.ndarray:
+        """The strain that a link's truncated modes miss under quasi-static loads, at every gauge.
+
+        For each :class:`LinkLoads` and each gauge set on its link and family: the exact static beam's
+        strain ``-c M(eta) / EI`` of the loads minus the strain of the modes' static solution
+        ``K delta = Q`` (the residual flexibility of the truncated modes), so that ``S x`` plus this is
+        exact for a link in static equilibrium under the loads, whatever the number of modes, and in
+        motion leaves to the modes only the response to the elastic inertia forces, which they
+        represent well (the mode-acceleration method). Loads on one link and family add.
+
+        Returns
+        -------
+        ndarray, shape (gauges,) or (N, gauges)
+            Zero at gauges of other links and families.
+        """
+        loads = tuple(loads)
+        if not all(isinstance(L, LinkLoads) for L in loads):
+            raise GaugeError(f"static_correction: loads must be a sequence of LinkLoads, got {loads!r}")
+        parts = []
+        for L in loads:
+            matrix = self._correction_matrix(L)
+            try:
+                values = np.stack(np.broadcast_arrays(*L.components()), axis=-1)
+            except ValueError:
+                raise GaugeError(f"LinkLoads(link={L.link}, family={L.family!r}): its histories have different "
+                                 f"lengths {[np.shape(c) for c in L.components()]}") from None
+            parts.append(values @ matrix.T)
+        try:
+            return sum(np.broadcast_arrays(*parts))
+        except ValueError:
+            raise GaugeError(f"static_correction: the loads' histories have different lengths "
+                             f"{[p.shape[:-1] for p in parts]}") from None
+
+    def _correction_matrix(self, loads):
+        """Gauge strain per unit of each of the loads' components, shape (gauges, components)."""
+        where = f"LinkLoads(link={loads.link}, family={loads.family!r})"
+        sets = [g for g in self.gauge_sets if (g.link, g.family) == (loads.link, loads.family)]
+        if not sets:
+            raise GaugeError(f"{where}: no gauge set of this StrainGauges reads link {loads.link}'s "
+                             f"{loads.family} strain, so these loads would be lost")
+        link = self.robot.links[loads.link - 1]
+        modes, _ = self.modes_of(sets[0])
+        integrals = robot_integrals(self.robot)[loads.link - 1]
+        family = [k for k, m in enumerate(integrals.modes) if m.family == loads.family]
+        stiffness = integrals.K[np.ix_(family, family)]
+        EI = getattr(link.section, BENDING_STIFFNESS[loads.family])
+        matrix = np.zeros((self.matrix.shape[0], 2 + len(loads.distributed) + len(loads.distributed_moment)))
+        for g in sets:
+            eta = np.asarray(g.positions)
+            moments, forces = unit_load_fields(loads, link, eta, modes)
+            exact = -g.fibre * moments.T / EI
+            matrix[self.rows_of(g)] = exact - g.strain_rows(modes) @ np.linalg.solve(stiffness, forces.T)
+        return matrix
+
+    def bridge_output(self, x, loads=()) -> np.ndarray:
+        """V_out / V_ex of every gauge's bridge at x (module docstring; ``loads`` as in :meth:`strain`);
+        every set needs a gauge_factor."""
         missing = [g.prefix for g in self.gauge_sets if g.gauge_factor is None]
         if missing:
             raise GaugeError(f"bridge_output: the gauge sets {missing} have no gauge_factor")
         factor = np.array([g.gauge_factor * g.arms / 4.0 for g in self.gauge_sets for _ in g.positions])
-        return self.strain(x) * factor
+        return self.strain(x, loads) * factor
 
-    def channels(self, result) -> dict[str, tuple[str, np.ndarray]]:
+    def channels(self, result, loads=()) -> dict[str, tuple[str, np.ndarray]]:
         """The strain history of every gauge of a SimulationResult (and the bridge outputs of the sets
-        with a gauge factor), ``{name: (unit, values (N,))}`` in gauge order."""
+        with a gauge factor), ``{name: (unit, values (N,))}`` in gauge order; ``loads`` as in
+        :meth:`strain`, their histories sampled at ``result.t``."""
         if result.coordinates != structure_of(self.robot).coordinates():
             raise GaugeError(f"the result's coordinates {result.coordinates} are not the robot's "
                              f"{structure_of(self.robot).coordinates()}")
-        strains = self.strain(result.x)
+        strains = self.strain(result.x, loads)
         out = {name: (unit, strains[:, k]) for k, (name, unit) in enumerate(zip(self.names, self.units))}
         start = 0
         for g in self.gauge_sets:
@@ -290,9 +461,9 @@ class StrainGauges:
             start += len(g.positions)
         return out
 
-    def add_to(self, result):
+    def add_to(self, result, loads=()):
         """``result`` with the gauges' :meth:`channels` as extra named columns (CSV and NPZ)."""
-        return result.with_channels(self.channels(result))
+        return result.with_channels(self.channels(result, loads))
 
     def estimate(self, gauges: GaugeSet, strains) -> DeflectionEstimate:
         """The modal coordinates of the gauges' link and family that best explain measured strains.
