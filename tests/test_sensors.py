@@ -2,7 +2,9 @@
 
 References: the closed form of a clamped link under a static tip load F (bending moment
 M = F (l - eta), stress sigma = -M c / I at the fibre c, Euler-Bernoulli and Timoshenko alike; the
-deflection F eta^2 (3 l - eta) / (6 EI), plus F eta / kGA for Timoshenko), the compiled model's
+deflection F eta^2 (3 l - eta) / (6 EI), plus F eta / kGA for Timoshenko; the moment of a tip moment
+and distributed loads by scipy's quad), the textbook steady state of an Euler-Bernoulli beam under a
+harmonic tip force, the compiled model's static equilibrium under gravity, its
 strain energy along a simulated run (C code that does not use the gauges), and finite differences of
 the deflection shape. The static modal solution K delta = Phi(l)^T F is assembled here by quadrature
 from the mode shapes, not by flexarm.modal_integrals.
@@ -10,22 +12,24 @@ from the mode shapes, not by flexarm.modal_integrals.
 The link is the paper's link 1 strip (aluminium, 0.5 m, 4 mm thick along y, 40 mm high along z),
 clamped at eta = 0 and free at the tip. A modal series of the curvature converges slowly: the
 amplitudes fall as 1/omega_n^2 ~ n^-4 while the curvatures grow as n^2, so the error falls as N^-2
-and is largest near the tip. 1e-6 of the root stress takes 600 modes, beyond the solver's
-MAX_MODES = 40 that the dynamics uses (those tests raise the cap: they need the shapes only), and
-holds on 0 <= eta <= 0.7 l (Euler-Bernoulli) or 0.8 l (Timoshenko). With 40 modes the error is
-at most 1.3e-4 on 0 <= eta <= 0.5 l, 2.8e-4 near 0.8 l and up to 3.7e-3 just before the tip.
+and is largest near the tip: with the solver's 40 modes at most 1.3e-4 on 0 <= eta <= 0.5 l, 2.8e-4
+near 0.8 l and up to 3.7e-3 just before the tip. The static correction (LinkLoads: the exact static
+beam's strain of the loads minus the truncated modes' static strain) makes the static tip load exact
+with any number of modes; in motion the modes then carry only the response to the inertia forces,
+which converges as about N^-5 below the first frequency.
 """
 import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.integrate import quad
 from scipy.special import roots_legendre
 
 import flexarm
 from flexarm import Joint, Link, ModeCounts, Robot, Section
 from flexarm import modes as mode_solver
-from flexarm.sensors import GaugeError, GaugeSet, StrainGauges
+from flexarm.sensors import GaugeError, GaugeSet, LinkLoads, StrainGauges
 
 E, G, DENSITY = 70.0e9, 27.0e9, 2700.0
 THICKNESS, HEIGHT, LENGTH = 4.0e-3, 40.0e-3, 0.5     # thickness along y, height along z
@@ -57,38 +61,142 @@ def closed_form_deflection(eta, theory):
     return bending + (LOAD * eta / (5 / 6 * G * AREA) if theory == "timoshenko" else 0.0)
 
 
-def static_tip_load(modes, theory):
-    """delta solving K delta = Phi(l)^T F, K = ∫EI Psi'Psi' (+ ∫kGA (W' - Psi)(W' - Psi)) by
-    Gauss-Legendre quadrature on twice the points that resolve the highest mode."""
+def gauss_rule(modes):
+    """Gauss-Legendre nodes and weights on [0, l], twice the points that resolve the highest mode."""
     x, w = roots_legendre(2 * (48 + math.ceil(max(m.wavenumber for m in modes) * LENGTH)))
-    eta, w = LENGTH / 2 * (x + 1), LENGTH / 2 * w
-    curvature = np.array([m.rotation_d(eta) for m in modes])
+    return LENGTH / 2 * (x + 1), LENGTH / 2 * w
+
+
+def static_modal_solution(modes, theory, tip_force=LOAD, tip_moment=0.0, p=None, m=None):
+    """delta solving K delta = Q, K = ∫EI Psi'Psi' (+ ∫kGA (W' - Psi)(W' - Psi)), Q the virtual work
+    of the tip force and moment and of the force and moment per length p(eta), m(eta) (callables),
+    by quadrature."""
+    eta, w = gauss_rule(modes)
+    curvature = np.array([mode.rotation_d(eta) for mode in modes])
     K = E * I_Z * (curvature * w) @ curvature.T
     if theory == "timoshenko":
-        shear = np.array([m.displacement_d(eta) - m.rotation(eta) for m in modes])
+        shear = np.array([mode.displacement_d(eta) - mode.rotation(eta) for mode in modes])
         K += 5 / 6 * G * AREA * (shear * w) @ shear.T
-    return np.linalg.solve(K, LOAD * np.array([m.displacement(LENGTH) for m in modes]))
+    Q = np.array([tip_force * mode.displacement(LENGTH) + tip_moment * mode.rotation(LENGTH)
+                  + (0.0 if p is None else mode.displacement(eta) @ (w * p(eta)))
+                  + (0.0 if m is None else mode.rotation(eta) @ (w * m(eta))) for mode in modes])
+    return np.linalg.solve(K, Q)
 
 
-def static_stress_error(robot, theory, eta):
-    """|sigma - closed form| / |sigma(0)| at eta from the gauges and the static modal solution."""
+def static_tip_load(modes, theory):
+    """delta solving K delta = Phi(l)^T F (the tip force alone)."""
+    return static_modal_solution(modes, theory)
+
+
+def gauge_stress_error(robot, eta, delta_of, reference, loads=(), scale=None):
+    """|E strain - reference| / scale (default |reference[0]|) at eta, the link's modes at
+    delta_of(modes)."""
     gauges = GaugeSet(1, "y", tuple(eta), fibre=FIBRE)
     sensors = StrainGauges(robot, [gauges])
     modes, columns = sensors.modes_of(gauges)
     x = np.zeros(sensors.ndof)
-    x[list(columns)] = static_tip_load(modes, theory)
-    return np.abs(E * sensors.strain(x) - closed_form_stress(eta)) / abs(closed_form_stress(0.0))
+    x[list(columns)] = delta_of(modes)
+    return np.abs(E * sensors.strain(x, loads) - reference) / (abs(reference[0]) if scale is None else scale)
 
 
-@pytest.mark.parametrize("theory, n_modes, holds_to", [("euler-bernoulli", 600, 0.7), ("timoshenko", 600, 0.8)])
-def test_static_tip_load_gives_mc_over_i_to_1e6(monkeypatch, theory, n_modes, holds_to):
-    """sigma = M c / I to 1e-6 of the root stress with enough modes, on 0 <= eta <= holds_to l (and 0 at
-    the free tip). The Timoshenko strip has no rotary inertia: with it, this strip's modes above the
-    shear cut-off (from mode 160 on) make the series stall near 4e-6 (README, "Strain gauges")."""
-    monkeypatch.setattr(mode_solver, "MAX_MODES", n_modes)
-    eta = np.append(np.linspace(0.0, holds_to * LENGTH, 257), LENGTH)
-    error = static_stress_error(strip(theory, n_modes, rotary=False), theory, eta)
+def static_stress_error(robot, theory, eta, loads=()):
+    """|sigma - closed form| / |sigma(0)| at eta from the gauges and the static modal solution."""
+    eta = np.asarray(eta)
+    return gauge_stress_error(robot, eta, lambda modes: static_tip_load(modes, theory),
+                              closed_form_stress(eta), loads, abs(closed_form_stress(0.0)))
+
+
+@pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
+@pytest.mark.parametrize("n_modes", [1, 3, 40])
+def test_static_correction_gives_mc_over_i_along_the_whole_link(theory, n_modes):
+    """With the tip load given (LinkLoads), sigma = M c / I to 1e-6 of the root stress along the whole
+    link, free tip included, with the solver's own modes (rotary inertia included; 4e-12 measured),
+    where the modal strain alone is off by 1.5e-1 (1 mode) to 3.7e-3 (40 modes)."""
+    eta = np.linspace(0.0, LENGTH, 801)
+    robot = strip(theory, n_modes)
+    corrected = static_stress_error(robot, theory, eta, [LinkLoads(1, "y", tip_force=LOAD)])
+    assert corrected.max() < 1e-6, (eta[corrected.argmax()], corrected.max())
+    assert static_stress_error(robot, theory, eta).max() > 3e-3
+
+
+@pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
+def test_static_correction_of_tip_moment_and_distributed_loads(theory):
+    """A tip force and moment, a linear force per length and a uniform moment per length together:
+    the corrected strain is -c M(eta) / I with M(eta) = M_t + F (l - eta) + ∫_eta^l p(s)(s - eta) ds
+    + ∫_eta^l m(s) ds (integrated here by scipy's quad) to 1e-6 along the link, with 3 modes."""
+    F, Mt, p0, p1, m0 = 0.7, -0.05, -2.0, 3.0, 0.4
+    p, m = (lambda s: p0 + p1 * s), (lambda s: m0 + 0.0 * s)
+    eta = np.linspace(0.0, LENGTH, 201)
+    moment = np.array([Mt + F * (LENGTH - e) + quad(lambda s: p(s) * (s - e), e, LENGTH)[0]
+                       + quad(m, e, LENGTH)[0] for e in eta])
+    loads = [LinkLoads(1, "y", tip_force=F, tip_moment=Mt, distributed=(p0, p1), distributed_moment=(m0,))]
+    error = gauge_stress_error(strip(theory, 3), eta,
+                               lambda modes: static_modal_solution(modes, theory, F, Mt, p, m),
+                               -moment * FIBRE / I_Z, loads)
     assert error.max() < 1e-6, (eta[error.argmax()], error.max())
+
+
+def harmonic_curvature(eta, omega):
+    """W'' of the Euler-Bernoulli strip (no rotary inertia) in steady state under the tip force
+    LOAD cos(omega t): EI W'''' = rhoA omega^2 W, W(0) = W'(0) = 0, W''(l) = 0, EI W'''(l) = -F, in
+    the textbook basis cos, sin, cosh, sinh of beta eta."""
+    b = (DENSITY * AREA * omega ** 2 / (E * I_Z)) ** 0.25
+    basis = [lambda x: np.array([np.cos(b * x), np.sin(b * x), np.cosh(b * x), np.sinh(b * x)]),
+             lambda x: b * np.array([-np.sin(b * x), np.cos(b * x), np.sinh(b * x), np.cosh(b * x)]),
+             lambda x: b ** 2 * np.array([-np.cos(b * x), -np.sin(b * x), np.cosh(b * x), np.sinh(b * x)]),
+             lambda x: b ** 3 * np.array([np.sin(b * x), -np.cos(b * x), np.sinh(b * x), np.cosh(b * x)])]
+    conditions = np.array([basis[0](0.0), basis[1](0.0), basis[2](LENGTH), basis[3](LENGTH)])
+    return np.linalg.solve(conditions, [0.0, 0.0, 0.0, -LOAD / (E * I_Z)]) @ basis[2](np.asarray(eta))
+
+
+def test_static_correction_leaves_the_modes_only_the_inertia_forces_in_motion():
+    """In steady state under a harmonic tip force at half the first frequency, the modal amplitudes
+    (K - omega^2 M)^-1 Q plus the static correction of the tip force converge to the closed-form
+    strain fast (3 modes 4.7e-6, 10 modes 1.3e-8 of the root strain, about N^-5), the modal strain
+    alone as N^-1 (3.6e-2, 1.1e-2): the modes carry only the response to the inertia forces."""
+    eta = np.linspace(0.0, LENGTH, 201)
+    loads = [LinkLoads(1, "y", tip_force=LOAD)]
+    for n_modes, bound in ((3, 1e-5), (10, 5e-8)):
+        robot = strip("euler-bernoulli", n_modes, rotary=False)
+        omega = 0.5 * mode_solver.link_modes(robot.links[0], "y", 1)[0].omega
+
+        def harmonic(modes):
+            nodes, w = gauss_rule(modes)
+            W = np.array([m.displacement(nodes) for m in modes])
+            curvature = np.array([m.rotation_d(nodes) for m in modes])
+            dynamic = E * I_Z * (curvature * w) @ curvature.T - omega ** 2 * DENSITY * AREA * (W * w) @ W.T
+            return np.linalg.solve(dynamic, LOAD * np.array([m.displacement(LENGTH) for m in modes]))
+        reference = -E * FIBRE * harmonic_curvature(eta, omega)
+        corrected = gauge_stress_error(robot, eta, harmonic, reference, loads)
+        modal = gauge_stress_error(robot, eta, harmonic, reference)
+        assert corrected.max() < bound and modal.max() > 1e-2, (n_modes, corrected.max(), modal.max())
+
+
+def sagged_strip(theory):
+    """The strip with a 0.2 kg tip mass under gravity along -y_1 (its joint at rest: frame 1 is the
+    base frame), three y modes."""
+    robot = strip(theory, 3)
+    return replace(robot, name="strain_sagged_strip", links=(replace(robot.links[0], tip_mass=0.2),),
+                   gravity=(0.0, -9.81, 0.0))
+
+
+@pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
+def test_sagged_link_of_the_compiled_model_reads_mc_over_i(built_model, theory):
+    """The compiled model's static equilibrium with the joint locked (Model.equilibrium), its gauges
+    read with the loads of gravity on the tip mass and on the link: -c M / I with M(eta) = -g (M_tip
+    (l - eta) + rhoA (l - eta)^2 / 2) to 1e-6 of the root stress along the link with 3 modes (7e-16
+    measured), where the modal strain alone is off by 5.7e-3."""
+    robot = sagged_strip(theory)
+    model = built_model(sagged_strip("timoshenko")).with_parameters(robot)
+    x = model.equilibrium(locked_joints=True)
+    g, tip, rho_a = 9.81, robot.links[0].tip_mass, robot.links[0].section.mass_per_length
+    eta = np.linspace(0.0, LENGTH, 201)
+    stress = -g * (tip * (LENGTH - eta) + rho_a * (LENGTH - eta) ** 2 / 2) * -FIBRE / I_Z
+    sensors = StrainGauges(model, [GaugeSet(1, "y", tuple(eta), fibre=FIBRE)])
+    loads = [LinkLoads(1, "y", tip_force=-g * tip, distributed=(-g * rho_a,))]
+    error = np.abs(E * sensors.strain(x, loads) - stress) / abs(stress[0])
+    assert error.max() < 1e-6, (eta[error.argmax()], error.max())
+    assert np.abs(E * sensors.strain(x) - stress).max() > 5e-3 * abs(stress[0])
 
 
 @pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
@@ -319,3 +427,52 @@ def test_bad_channels_are_refused(gauged_run):
         once.with_channels({"s": ("m", np.ones(n))})
     with pytest.raises(KeyError, match="no channel 'x'"):
         once.channel("x")
+def test_static_correction_along_a_history_is_linear_in_the_loads(gauged_run):
+    """Loads given as histories (arrays over the samples) correct every sample like the same loads
+    given as numbers, in strain, channels and bridge outputs; link 2's z gauges stay modal."""
+    robot, _, _, _, result, _ = gauged_run
+    sets = [GaugeSet(2, "y", (0.05, 0.15, 0.3), fibre=0.75e-3, gauge_factor=2.1, arms=2),
+            GaugeSet(2, "z", (0.1,), fibre=1e-3)]
+    sensors = StrainGauges(robot, sets)
+    n = len(result.t)
+    force, moment = np.linspace(-0.3, 0.5, n), np.cos(np.linspace(0.0, 3.0, n))
+    history = [LinkLoads(2, "y", tip_force=force, tip_moment=0.1, distributed=(moment,))]
+    strains = sensors.strain(result.x, history)
+    for k in (0, n // 2, n - 1):
+        once = [LinkLoads(2, "y", tip_force=force[k], tip_moment=0.1, distributed=(moment[k],))]
+        np.testing.assert_allclose(strains[k], sensors.strain(result.x[k], once), rtol=1e-13, atol=1e-20)
+    np.testing.assert_array_equal(strains[:, 3], sensors.strain(result.x)[:, 3])
+    assert np.abs(strains[:, :3] - sensors.strain(result.x)[:, :3]).max() > 1e-6
+    channels = sensors.channels(result, history)
+    np.testing.assert_array_equal(channels["eps2y_2"][1], strains[:, 1])
+    np.testing.assert_allclose(channels["eps2y_2_bridge"][1], 2.1 * 2 / 4 * strains[:, 1], rtol=1e-15)
+    with pytest.raises(GaugeError, match="the loads are a history of"):
+        sensors.strain(result.x[:3], history)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(link=0, family="y"), "link: must be a 1-based link number"),
+    (dict(link=1, family="axial"), "family: the static correction is for bending"),
+    (dict(link=1, family="y", tip_force=math.inf), "tip_force: must be a finite number"),
+    (dict(link=1, family="y", tip_moment="1"), "tip_moment: must be a finite number"),
+    (dict(link=1, family="z", distributed=1.0), "distributed: must be a tuple of polynomial coefficients"),
+    (dict(link=1, family="z", distributed_moment=(0.0, np.zeros((2, 2)))), r"distributed_moment\[1\]: must be"),
+])
+def test_bad_loads_name_the_field(kwargs, message):
+    with pytest.raises(GaugeError, match=message):
+        LinkLoads(**kwargs)
+
+
+def test_loads_that_no_gauge_reads_or_of_different_lengths_are_refused():
+    sensors = StrainGauges(strip("timoshenko", 2), [GaugeSet(1, "y", (0.1, 0.2), fibre=FIBRE)])
+    x = np.zeros((4, sensors.ndof))
+    with pytest.raises(GaugeError, match="no gauge set of this StrainGauges reads link 1's z strain"):
+        sensors.strain(x, [LinkLoads(1, "z", tip_force=1.0)])
+    with pytest.raises(GaugeError, match="its histories have different lengths"):
+        sensors.strain(x, [LinkLoads(1, "y", tip_force=np.ones(4), tip_moment=np.ones(3))])
+    with pytest.raises(GaugeError, match="the loads' histories have different lengths"):
+        sensors.strain(x, [LinkLoads(1, "y", tip_force=np.ones(4)), LinkLoads(1, "y", tip_force=np.ones(3))])
+    with pytest.raises(GaugeError, match="loads must be a sequence of LinkLoads"):
+        sensors.strain(x, [(1, "y", 1.0)])
+    with pytest.raises(GaugeError, match="reads link 2's y strain"):
+        sensors.strain(x, [LinkLoads(2, "y", tip_force=1.0)])
