@@ -136,6 +136,34 @@ def test_static_correction_of_tip_moment_and_distributed_loads(theory):
     assert error.max() < 1e-6, (eta[error.argmax()], error.max())
 
 
+def test_static_correction_in_both_bending_planes():
+    """Tip forces along y and z and a tip moment in the x-z plane on a Timoshenko link with y and z
+    modes: the +z fibre reads -c (M_t + F_z (l - eta)) / I_y, the +y fibre -c F_y (l - eta) / I_z, to 1e-6
+    with 2 and 3 modes (Psi, M_t in the sense of the slope dW/deta in both planes), where the modal
+    strain alone is off by more than 1e-2."""
+    robot = strip("timoshenko", 2)
+    robot = replace(robot, links=(replace(robot.links[0], modes=ModeCounts(y=2, z=3)),))
+    eta = np.linspace(0.0, LENGTH, 201)
+    forces = {"y": (0.8, 0.0, FIBRE, I_Z), "z": (-0.3, 0.02, HEIGHT / 2, I_Y)}
+    sets = [GaugeSet(1, family, tuple(eta), fibre=c) for family, (_, _, c, _) in forces.items()]
+    sensors = StrainGauges(robot, sets)
+    x = np.zeros(sensors.ndof)
+    for gauges, (F, Mt, c, inertia) in zip(sets, forces.values()):
+        modes, columns = sensors.modes_of(gauges)
+        nodes, w = gauss_rule(modes)
+        curvature = np.array([m.rotation_d(nodes) for m in modes])
+        shear = np.array([m.displacement_d(nodes) - m.rotation(nodes) for m in modes])
+        K = E * inertia * (curvature * w) @ curvature.T + 5 / 6 * G * AREA * (shear * w) @ shear.T
+        x[list(columns)] = np.linalg.solve(K, [F * m.displacement(LENGTH) + Mt * m.rotation(LENGTH) for m in modes])
+    loads = [LinkLoads(1, family, tip_force=F, tip_moment=Mt) for family, (F, Mt, _, _) in forces.items()]
+    strains = sensors.strain(x, loads)
+    for gauges, (F, Mt, c, inertia) in zip(sets, forces.values()):
+        exact = -c * (Mt + F * (LENGTH - eta)) / (E * inertia)
+        error = np.abs(strains[sensors.rows_of(gauges)] - exact).max() / np.abs(exact).max()
+        modal = np.abs(sensors.strain(x)[sensors.rows_of(gauges)] - exact).max() / np.abs(exact).max()
+        assert error < 1e-6 and modal > 1e-2, (gauges.family, error, modal)
+
+
 def harmonic_curvature(eta, omega):
     """W'' of the Euler-Bernoulli strip (no rotary inertia) in steady state under the tip force
     LOAD cos(omega t): EI W'''' = rhoA omega^2 W, W(0) = W'(0) = 0, W''(l) = 0, EI W'''(l) = -F, in
