@@ -29,7 +29,8 @@ from scipy.special import roots_legendre
 import flexarm
 from flexarm import Joint, Link, ModeCounts, Robot, Section
 from flexarm import modes as mode_solver
-from flexarm.sensors import GaugeError, GaugeSet, LinkLoads, StrainGauges
+from flexarm.modal_integrals import robot_integrals
+from flexarm.sensors import GaugeError, GaugeSet, LinkLoads, StrainGauges, bending_stiffness
 
 E, G, DENSITY = 70.0e9, 27.0e9, 2700.0
 THICKNESS, HEIGHT, LENGTH = 4.0e-3, 40.0e-3, 0.5     # thickness along y, height along z
@@ -504,3 +505,18 @@ def test_loads_that_no_gauge_reads_or_of_different_lengths_are_refused():
         sensors.strain(x, [(1, "y", 1.0)])
     with pytest.raises(GaugeError, match="reads link 2's y strain"):
         sensors.strain(x, [LinkLoads(2, "y", tip_force=1.0)])
+
+
+def test_the_corrections_stiffness_is_the_models():
+    """bending_stiffness (the static correction's K, computed alone) equals the K of the model's modal
+    integrals on each bending family, to 1e-13 of its largest entry."""
+    robot = strip("timoshenko", 3)
+    robot = replace(robot, links=(replace(robot.links[0], modes=ModeCounts(y=3, z=2, axial=1), tip_mass=0.1),))
+    integrals = robot_integrals(robot)[0]
+    sensors = StrainGauges(robot, [GaugeSet(1, family, (0.1,), fibre=1e-3) for family in ("y", "z")])
+    for gauges in sensors.gauge_sets:
+        modes, _ = sensors.modes_of(gauges)
+        family = [k for k, m in enumerate(integrals.modes) if m.family == gauges.family]
+        K = integrals.K[np.ix_(family, family)]
+        np.testing.assert_allclose(bending_stiffness(robot.links[0], gauges.family, modes), K,
+                                   rtol=0, atol=1e-13 * np.abs(K).max())

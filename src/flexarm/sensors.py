@@ -37,7 +37,7 @@ import numpy as np
 
 from scipy.special import roots_legendre
 
-from .modal_integrals import quadrature_points, robot_integrals, shape_link
+from .modal_integrals import quadrature_points, shape_link
 from .modes import Mode, link_modes
 from .robot import FAMILIES, Robot
 from .structure import structure_of
@@ -47,7 +47,8 @@ MAX_CONDITION = 1.0e10
 beyond it the least-squares modal coordinates amplify the round-off of the strains (1e-16) past 1e-6."""
 
 BRIDGE_ARMS = (1, 2, 4)
-BENDING_STIFFNESS = {"y": "EI_z", "z": "EI_y"}
+BENDING_STIFFNESS = {"y": ("EI_z", "kGA_y"), "z": ("EI_y", "kGA_z")}
+"""The section's bending and shear stiffness of each bending family (docs/model.md, "Mode shapes")."""
 STRAIN_UNITS = {"y": "m/m", "z": "m/m", "axial": "m/m", "torsion": "rad"}
 
 
@@ -245,6 +246,22 @@ def unit_load_fields(loads: LinkLoads, link, eta: np.ndarray, modes):
     return np.array(moments), np.array(forces)
 
 
+def bending_stiffness(link, family: str, modes) -> np.ndarray:
+    """K of one bending family's modes, ``∫EI Psi'Psi' (+ ∫kGA (W' - Psi)(W' - Psi) for Timoshenko)``:
+    the model's modal stiffness (eq. 38, :mod:`flexarm.modal_integrals`) by the same Gauss rule,
+    without the link's other integrals (those of 40 modes take seconds); shape (modes, modes)."""
+    x, w = roots_legendre(quadrature_points(link, modes))
+    nodes, weights = link.length / 2 * (x + 1), link.length / 2 * w
+    EI_name, kGA_name = BENDING_STIFFNESS[family]
+    fields = np.array([m.fields(nodes) for m in modes])            # (modes, 5, nodes)
+    curvature = fields[:, 4]
+    K = getattr(link.section, EI_name) * (curvature * weights) @ curvature.T
+    if link.theory == "timoshenko":
+        shear = fields[:, 1] - fields[:, 3]
+        K += getattr(link.section, kGA_name) * (shear * weights) @ shear.T
+    return K
+
+
 @dataclass(frozen=True)
 class DeflectionEstimate:
     """A link's modal coordinates of one family estimated from its gauges (least squares).
@@ -423,10 +440,8 @@ class StrainGauges:
                              f"{loads.family} strain, so these loads would be lost")
         link = self.robot.links[loads.link - 1]
         modes, _ = self.modes_of(sets[0])
-        integrals = robot_integrals(self.robot)[loads.link - 1]
-        family = [k for k, m in enumerate(integrals.modes) if m.family == loads.family]
-        stiffness = integrals.K[np.ix_(family, family)]
-        EI = getattr(link.section, BENDING_STIFFNESS[loads.family])
+        stiffness = bending_stiffness(link, loads.family, modes)
+        EI = getattr(link.section, BENDING_STIFFNESS[loads.family][0])
         matrix = np.zeros((self.matrix.shape[0], 2 + len(loads.distributed) + len(loads.distributed_moment)))
         for g in sets:
             eta = np.asarray(g.positions)
