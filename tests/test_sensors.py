@@ -30,7 +30,7 @@ import flexarm
 from flexarm import Joint, Link, ModeCounts, Robot, Section
 from flexarm import modes as mode_solver
 from flexarm.modal_integrals import robot_integrals
-from flexarm.sensors import GaugeError, GaugeSet, LinkLoads, StrainGauges, bending_stiffness
+from flexarm.sensors import GaugeError, GaugeSet, LinkLoads, StrainGauges, bending_stiffness, first_link_loads
 
 E, G, DENSITY = 70.0e9, 27.0e9, 2700.0
 THICKNESS, HEIGHT, LENGTH = 4.0e-3, 40.0e-3, 0.5     # thickness along y, height along z
@@ -209,23 +209,77 @@ def sagged_strip(theory):
                    gravity=(0.0, -9.81, 0.0))
 
 
-@pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
-def test_sagged_link_of_the_compiled_model_reads_mc_over_i(built_model, theory):
-    """The compiled model's static equilibrium with the joint locked (Model.equilibrium), its gauges
-    read with the loads of gravity on the tip mass and on the link: -c M / I with M(eta) = -g (M_tip
-    (l - eta) + rhoA (l - eta)^2 / 2) to 1e-6 of the root stress along the link with 3 modes (7e-16
-    measured), where the modal strain alone is off by 5.7e-3."""
+@pytest.mark.parametrize("theory, angle", [("euler-bernoulli", 0.0), ("timoshenko", 0.3)])
+def test_sagged_link_of_the_compiled_model_reads_mc_over_i(built_model, theory, angle):
+    """The compiled model's static equilibrium with the joint locked at q (Model.equilibrium), its
+    gauges read with first_link_loads (gravity on the tip mass and on the link): -c M / I with
+    M(eta) = -g cos(q) (M_tip (l - eta) + rhoA (l - eta)^2 / 2) to 1e-6 of the root stress along the
+    link with 3 modes (7e-16 measured), where the modal strain alone is off by 5.7e-3."""
     robot = sagged_strip(theory)
     model = built_model(sagged_strip("timoshenko")).with_parameters(robot)
-    x = model.equilibrium(locked_joints=True)
-    g, tip, rho_a = 9.81, robot.links[0].tip_mass, robot.links[0].section.mass_per_length
+    x = model.equilibrium(x_guess=np.array([angle, 0.0, 0.0, 0.0]), locked_joints=True)
+    g, tip, rho_a = 9.81 * math.cos(angle), robot.links[0].tip_mass, robot.links[0].section.mass_per_length
     eta = np.linspace(0.0, LENGTH, 201)
     stress = -g * (tip * (LENGTH - eta) + rho_a * (LENGTH - eta) ** 2 / 2) * -FIBRE / I_Z
     sensors = StrainGauges(model, [GaugeSet(1, "y", tuple(eta), fibre=FIBRE)])
-    loads = [LinkLoads(1, "y", tip_force=-g * tip, distributed=(-g * rho_a,))]
+    loads = first_link_loads(robot, x[0], 0.0, 0.0)
     error = np.abs(E * sensors.strain(x, loads) - stress) / abs(stress[0])
     assert error.max() < 1e-6, (eta[error.argmax()], error.max())
     assert np.abs(E * sensors.strain(x) - stress).max() > 5e-3 * abs(stress[0])
+
+
+def hub_strip(n_modes):
+    """The strip without gravity, its hub free (no rotor, no friction), with n_modes y modes."""
+    return replace(strip("timoshenko", n_modes), name=f"strain_hub_strip_{n_modes}")
+
+
+HUB_TORQUE, HUB_RAMP = 2e-3, 0.4
+
+
+def hub_torque(t, x=None, xd=None):
+    """A smooth torque pulse, tau_0 sin^2(pi t / T) [N m]: slow against the strip's modes."""
+    return [HUB_TORQUE * math.sin(math.pi * min(t, HUB_RAMP) / HUB_RAMP) ** 2]
+
+
+@pytest.fixture(scope="module")
+def hub_runs(built_model):
+    """The hub strip with 3 and 6 modes driven by hub_torque for 0.4 s; per run the time, the
+    gauges' modal and corrected strains at 51 points along the link, and the torque."""
+    eta = tuple(np.linspace(0.0, LENGTH, 51))
+    runs = {}
+    for n_modes in (3, 6):
+        model = built_model(hub_strip(n_modes))
+        result = flexarm.simulate(model, hub_torque, HUB_RAMP, output_rate=250.0, rtol=1e-10, atol=1e-13)
+        qdd = np.array([model.accel(x, xd, hub_torque(t))[0] for t, x, xd in zip(result.t, result.x, result.xd)])
+        sensors = StrainGauges(model, [GaugeSet(1, "y", eta, fibre=FIBRE)])
+        loads = first_link_loads(model.robot, result.x[:, 0], result.xd[:, 0], qdd)
+        runs[n_modes] = (result.t, sensors.strain(result.x), sensors.strain(result.x, loads),
+                         np.array([hub_torque(t)[0] for t in result.t]))
+    return runs
+
+
+def test_driven_link_root_strain_is_the_joint_torque(hub_runs):
+    """A link driven by a hub without inertia: the root's bending moment is the joint torque (Newton
+    about the joint axis; the sections' rotary inertia included), so the root gauge reads c tau / (E I).
+    With first_link_loads 3 modes give it to 1e-6 of its peak (3.4e-8 measured; the rest grows as
+    tau^2: the centrifugal softening of a model without geometric stiffening); the modal strain is
+    off by 1.4e-3."""
+    t, modal, corrected, tau = hub_runs[3]
+    reference = FIBRE * tau / (E * I_Z)
+    scale = np.abs(reference).max()
+    assert np.abs(corrected[:, 0] - reference).max() < 1e-6 * scale
+    assert np.abs(modal[:, 0] - reference).max() > 1e-3 * scale
+
+
+def test_driven_link_corrected_strain_converges_along_the_link(hub_runs):
+    """Along the whole driven link, 3 modes with the static correction agree with 6 modes to 1e-4 of
+    the peak root strain (3.3e-5 measured), the modal strains to only 1.2e-3: the modes carry the
+    response to the inertia forces, the loads the rest."""
+    (t3, modal3, corrected3, _), (t8, modal8, corrected8, _) = hub_runs[3], hub_runs[6]
+    np.testing.assert_array_equal(t3, t8)
+    scale = np.abs(corrected8[:, 0]).max()
+    assert np.abs(corrected3 - corrected8).max() < 1e-4 * scale
+    assert np.abs(modal3 - modal8).max() > 1e-3 * scale
 
 
 @pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])

@@ -208,6 +208,36 @@ class LinkLoads:
         return [np.asarray(value, dtype=float) for _, value in self._named_components()]
 
 
+def first_link_loads(robot: Robot, q, qd, qdd) -> tuple[LinkLoads, ...]:
+    """The loads of gravity and of joint 1's motion on link 1, one :class:`LinkLoads` per bending
+    family with modes (numbers, or histories for arrays q, qd, qdd of shape (N,)).
+
+    Frame 1 turns about z_1 at qd, qdd about the fixed joint axis, so in frame 1 the point eta of
+    the undeformed centre line accelerates by ``(-qd² eta, qdd eta, 0)`` and gravity is
+    ``g_1 = (RotX(alpha_1) RotZ(theta0_1 + q))^T g``: per length ``p_y = rhoA (g_1y - qdd eta)``,
+    ``p_z = rhoA g_1z`` and the sections' moment ``-J_zz qdd`` (family y); at the tip the tip mass's
+    ``M (g_1y - qdd l)``, ``M g_1z`` and ``-J_tip,zz qdd``. (The centripetal part is axial.) These
+    are all the loads on a one-link arm; on a longer arm add the tip force and moment of the
+    outboard links as another LinkLoads on link 1 (loads add).
+    """
+    q, qd, qdd = (np.asarray(v, dtype=float) for v in (q, qd, qdd))
+    joint, link = robot.joints[0], robot.links[0]
+    g = np.asarray(robot.gravity, dtype=float)
+    ca, sa = math.cos(joint.alpha), math.sin(joint.alpha)
+    h = (g[0], ca * g[1] + sa * g[2], -sa * g[1] + ca * g[2])          # RotX(alpha)^T g
+    phi = joint.theta0 + q
+    g_y, g_z = -np.sin(phi) * h[0] + np.cos(phi) * h[1], h[2] + 0.0 * phi   # RotZ(phi)^T h
+    rho_a, M, l = link.section.mass_per_length, link.tip_mass, link.length
+    loads = []
+    if link.modes.y:
+        loads.append(LinkLoads(1, "y", tip_force=M * (g_y - qdd * l), tip_moment=-link.tip_inertia[2] * qdd,
+                               distributed=(rho_a * g_y, -rho_a * qdd),
+                               distributed_moment=(-link.section.rotary_inertia[2] * qdd,)))
+    if link.modes.z:
+        loads.append(LinkLoads(1, "z", tip_force=M * g_z, distributed=(rho_a * g_z,)))
+    return tuple(loads)
+
+
 def _numeric(value) -> bool:
     try:
         return np.asarray(value).dtype.kind in "iuf" and not isinstance(value, bool)
