@@ -222,7 +222,7 @@ def test_sagged_link_of_the_compiled_model_reads_mc_over_i(built_model, theory, 
     eta = np.linspace(0.0, LENGTH, 201)
     stress = -g * (tip * (LENGTH - eta) + rho_a * (LENGTH - eta) ** 2 / 2) * -FIBRE / I_Z
     sensors = StrainGauges(model, [GaugeSet(1, "y", tuple(eta), fibre=FIBRE)])
-    loads = first_link_loads(robot, x[0], 0.0, 0.0)
+    loads = first_link_loads(robot, x[0], 0.0)
     error = np.abs(E * sensors.strain(x, loads) - stress) / abs(stress[0])
     assert error.max() < 1e-6, (eta[error.argmax()], error.max())
     assert np.abs(E * sensors.strain(x) - stress).max() > 5e-3 * abs(stress[0])
@@ -252,7 +252,7 @@ def hub_runs(built_model):
         result = flexarm.simulate(model, hub_torque, HUB_RAMP, output_rate=250.0, rtol=1e-10, atol=1e-13)
         qdd = np.array([model.accel(x, xd, hub_torque(t))[0] for t, x, xd in zip(result.t, result.x, result.xd)])
         sensors = StrainGauges(model, [GaugeSet(1, "y", eta, fibre=FIBRE)])
-        loads = first_link_loads(model.robot, result.x[:, 0], result.xd[:, 0], qdd)
+        loads = first_link_loads(model.robot, result.x[:, 0], qdd)
         runs[n_modes] = (result.t, sensors.strain(result.x), sensors.strain(result.x, loads),
                          np.array([hub_torque(t)[0] for t in result.t]))
     return runs
@@ -574,3 +574,25 @@ def test_the_corrections_stiffness_is_the_models():
         K = integrals.K[np.ix_(family, family)]
         np.testing.assert_allclose(bending_stiffness(robot.links[0], gauges.family, modes), K,
                                    rtol=0, atol=1e-13 * np.abs(K).max())
+
+
+def test_first_link_loads_see_gravity_in_the_models_frame_1(flexible_1link, built_model):
+    """With a twisted joint (alpha, theta0) and gravity off every axis, first_link_loads' weight per
+    length is rhoA R_1^T g with R_1 the compiled model's orientation of the undeformed link's tip frame
+    (frame 1), to 1e-14; with q_ddot the y plane adds -rhoA q_ddot eta, the tip mass -M q_ddot l."""
+    robot = flexible_1link
+    model = built_model(robot)
+    link = robot.links[0]
+    for q, qdd in ((0.0, 0.0), (0.7, -3.0), (-2.5, 1.5)):
+        x = np.zeros(model.ndof)
+        x[0] = q
+        gravity = model.frame_poses(x)[0][:3, :3].T @ np.array(robot.gravity)
+        y, z = first_link_loads(robot, q, qdd)
+        rho_a, tip = link.section.mass_per_length, link.tip_mass
+        np.testing.assert_allclose([y.distributed[0], z.distributed[0]], rho_a * gravity[1:], rtol=1e-14)
+        np.testing.assert_allclose([y.distributed[1], y.tip_force, z.tip_force],
+                                   [-rho_a * qdd, tip * (gravity[1] - qdd * link.length), tip * gravity[2]],
+                                   rtol=1e-14, atol=1e-15)
+        assert (y.family, z.family, z.tip_moment, z.distributed_moment) == ("y", "z", 0.0, ())
+    with pytest.raises(TypeError, match="first_link_loads"):
+        first_link_loads("arm", 0.0, 0.0)

@@ -39,7 +39,7 @@ from scipy.special import roots_legendre
 
 from .modal_integrals import quadrature_points, shape_link
 from .modes import Mode, link_modes
-from .robot import FAMILIES, Robot
+from .robot import FAMILIES, Robot, require_robot
 from .structure import structure_of
 
 MAX_CONDITION = 1.0e10
@@ -204,23 +204,25 @@ class LinkLoads:
                 + [(f"distributed_moment[{j}]", d) for j, d in enumerate(self.distributed_moment)])
 
     def components(self) -> list[np.ndarray]:
-        """The load's values in :func:`unit_load_fields` order, each a float array of shape () or (N,)."""
+        """The load's values in :func:`_unit_load_fields` order, each a float array of shape () or (N,)."""
         return [np.asarray(value, dtype=float) for _, value in self._named_components()]
 
 
-def first_link_loads(robot: Robot, q, qd, qdd) -> tuple[LinkLoads, ...]:
+def first_link_loads(robot: Robot, q, qdd) -> tuple[LinkLoads, ...]:
     """The loads of gravity and of joint 1's motion on link 1, one :class:`LinkLoads` per bending
-    family with modes (numbers, or histories for arrays q, qd, qdd of shape (N,)).
+    family with modes (numbers, or histories for arrays q, qdd of shape (N,)).
 
-    Frame 1 turns about z_1 at qd, qdd about the fixed joint axis, so in frame 1 the point eta of
-    the undeformed centre line accelerates by ``(-qd² eta, qdd eta, 0)`` and gravity is
+    Frame 1 turns about the fixed axis z_1 at the rate qd, so in frame 1 the point eta of the
+    undeformed centre line accelerates by ``(-qd² eta, qdd eta, 0)`` and gravity is
     ``g_1 = (RotX(alpha_1) RotZ(theta0_1 + q))^T g``: per length ``p_y = rhoA (g_1y - qdd eta)``,
     ``p_z = rhoA g_1z`` and the sections' moment ``-J_zz qdd`` (family y); at the tip the tip mass's
-    ``M (g_1y - qdd l)``, ``M g_1z`` and ``-J_tip,zz qdd``. (The centripetal part is axial.) These
+    ``M (g_1y - qdd l)``, ``M g_1z`` and ``-J_tip,zz qdd``. (The centripetal part is axial, so qd does
+    not enter; the centrifugal force of the bent link is an inertia force of its elastic motion.) These
     are all the loads on a one-link arm; on a longer arm add the tip force and moment of the
     outboard links as another LinkLoads on link 1 (loads add).
     """
-    q, qd, qdd = (np.asarray(v, dtype=float) for v in (q, qd, qdd))
+    robot = require_robot(robot, "first_link_loads()")
+    q, qdd = np.asarray(q, dtype=float), np.asarray(qdd, dtype=float)
     joint, link = robot.joints[0], robot.links[0]
     g = np.asarray(robot.gravity, dtype=float)
     ca, sa = math.cos(joint.alpha), math.sin(joint.alpha)
@@ -245,7 +247,7 @@ def _numeric(value) -> bool:
         return False
 
 
-def unit_load_fields(loads: LinkLoads, link, eta: np.ndarray, modes):
+def _unit_load_fields(loads: LinkLoads, link, eta: np.ndarray, modes):
     """The bending moment EI Psi' that each unit load component gives at eta, from the static beam
     (closed form, the same for Timoshenko and Euler-Bernoulli: the shear does not enter the moment),
     and its generalised force on each mode.
@@ -265,7 +267,7 @@ def unit_load_fields(loads: LinkLoads, link, eta: np.ndarray, modes):
     W = np.array([m.displacement(nodes) for m in modes])
     Psi = np.array([m.rotation(nodes) for m in modes])
     tip = np.array([m.fields(l) for m in modes])
-    moments = [np.full(eta.shape, 0.0) + (l - eta), np.ones(eta.shape)]
+    moments = [l - eta, np.ones(eta.shape)]
     forces = [tip[:, 0], tip[:, 3]]
     for j in range(len(loads.distributed)):
         moments.append((l ** (j + 2) - eta ** (j + 2)) / (j + 2) - eta * (l ** (j + 1) - eta ** (j + 1)) / (j + 1))
@@ -475,7 +477,7 @@ class StrainGauges:
         matrix = np.zeros((self.matrix.shape[0], 2 + len(loads.distributed) + len(loads.distributed_moment)))
         for g in sets:
             eta = np.asarray(g.positions)
-            moments, forces = unit_load_fields(loads, link, eta, modes)
+            moments, forces = _unit_load_fields(loads, link, eta, modes)
             exact = -g.fibre * moments.T / EI
             matrix[self.rows_of(g)] = exact - g.strain_rows(modes) @ np.linalg.solve(stiffness, forces.T)
         return matrix
