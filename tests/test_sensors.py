@@ -596,3 +596,25 @@ def test_first_link_loads_see_gravity_in_the_models_frame_1(flexible_1link, buil
         assert (y.family, z.family, z.tip_moment, z.distributed_moment) == ("y", "z", 0.0, ())
     with pytest.raises(TypeError, match="first_link_loads"):
         first_link_loads("arm", 0.0, 0.0)
+
+
+@pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
+def test_estimate_with_the_known_load_recovers_the_modes_static_solution(theory):
+    """Three gauges reading the closed-form strains of the static tip load, estimated with that load
+    given: the three modes' static solution K delta = Q to 1e-10 (its deflection 0.144 % off the
+    closed form, the truncation error of a 3-mode static solution), where the plain estimate is
+    0.25 % off; loads on another link or family are refused."""
+    robot = strip(theory, 3)
+    gauges = GaugeSet(1, "y", (0.1 * LENGTH, 0.4 * LENGTH, 0.7 * LENGTH), fibre=FIBRE)
+    sensors = StrainGauges(robot, [GaugeSet(1, "y", (0.2,), fibre=FIBRE)])      # any set on the robot
+    strains = closed_form_stress(gauges.positions) / E
+    load = [LinkLoads(1, "y", tip_force=LOAD)]
+    estimate = sensors.estimate(gauges, strains, load)
+    np.testing.assert_allclose(estimate.delta, static_tip_load(estimate.modes, theory), rtol=1e-10)
+    eta = np.linspace(0.0, LENGTH, 201)
+    exact = closed_form_deflection(eta, theory)
+    corrected = np.abs(estimate.deflection(eta) - exact).max() / exact[-1]
+    plain = np.abs(sensors.estimate(gauges, strains).deflection(eta) - exact).max() / exact[-1]
+    assert corrected < 1.6e-3 < 2.0e-3 < plain, (corrected, plain)
+    with pytest.raises(GaugeError, match="are not on the gauges' link 1 and family 'y'"):
+        sensors.estimate(gauges, strains, [LinkLoads(1, "z", tip_force=LOAD)])

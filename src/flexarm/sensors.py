@@ -512,7 +512,7 @@ class StrainGauges:
         """``result`` with the gauges' :meth:`channels` as extra named columns (CSV and NPZ)."""
         return result.with_channels(self.channels(result, loads))
 
-    def estimate(self, gauges: GaugeSet, strains) -> DeflectionEstimate:
+    def estimate(self, gauges: GaugeSet, strains, loads=()) -> DeflectionEstimate:
         """The modal coordinates of the gauges' link and family that best explain measured strains.
 
         Parameters
@@ -521,6 +521,10 @@ class StrainGauges:
             One of :attr:`gauge_sets` or any set on this robot.
         strains : array-like, shape (gauges,) or (N, gauges)
             Its strains (a time history row by row) [m/m; rad for torsion].
+        loads : sequence of LinkLoads, optional
+            Known loads on the gauges' link and family: their :meth:`static_correction` is taken off
+            the strains first, so that the modes explain only what they can represent (a static
+            load's strains then give the modes' static solution exactly).
 
         Raises
         ------
@@ -546,8 +550,19 @@ class StrainGauges:
         if strains.shape[-1:] != (A.shape[0],) or strains.ndim > 2:
             raise ValueError(f"{where}: strains must have shape ({A.shape[0]},) or (N, {A.shape[0]}), "
                              f"got {strains.shape}")
+        if loads:
+            strains = strains - self._set_correction(gauges, loads)
         delta = np.linalg.lstsq(A, strains.reshape(-1, A.shape[0]).T, rcond=None)[0].T
         residual = np.sqrt(np.mean((delta @ A.T - strains.reshape(-1, A.shape[0])) ** 2, axis=1))
         shape = strains.shape[:-1]
         return DeflectionEstimate(gauges, modes, columns, delta.reshape(*shape, A.shape[1]),
                                   residual.reshape(shape), float(condition))
+
+    def _set_correction(self, gauges, loads):
+        """The static correction at one gauge set (any set on this robot) of loads on its link and family."""
+        loads = tuple(loads)
+        foreign = [L for L in loads if not isinstance(L, LinkLoads) or (L.link, L.family) != (gauges.link, gauges.family)]
+        if foreign:
+            raise GaugeError(f"estimate: the loads {foreign!r} are not on the gauges' link {gauges.link} and "
+                             f"family {gauges.family!r}")
+        return StrainGauges(self.robot, [gauges]).static_correction(loads)
