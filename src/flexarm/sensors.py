@@ -23,6 +23,12 @@ the gauge's family with amplitudes delta_k:
   surface strain of a circular section; for another section give the radius that makes
   ``c Phi'`` the gauge's strain).
 
+Static correction (docs/model.md, "Strain gauges"): the modal bending strain converges slowly (N^-2,
+worst at the free tip). Given the loads on a link (:class:`LinkLoads`; :func:`first_link_loads` for
+link 1's gravity and hub motion), :meth:`StrainGauges.strain` adds the exact static beam's strain of
+the loads minus the truncated modes' static strain (the mode-acceleration method): exact in statics
+with any number of modes, and in motion the modes carry only the response to the inertia forces.
+
 A bridge's output is ``V_out / V_ex = gauge_factor * arms / 4 * eps`` with ``arms`` active gauges
 (1: quarter bridge; 2: the half bridge of two gauges on opposite faces, which doubles the bending
 strain and cancels the axial strain and temperature; 4: full bridge). SymPy is not imported here.
