@@ -2,7 +2,9 @@
 
 References: the closed form of a clamped link under a static tip load F (bending moment
 M = F (l - eta), stress sigma = -M c / I at the fibre c, Euler-Bernoulli and Timoshenko alike; the
-deflection F eta^2 (3 l - eta) / (6 EI), plus F eta / kGA for Timoshenko), the compiled model's
+deflection F eta^2 (3 l - eta) / (6 EI), plus F eta / kGA for Timoshenko; the moment of a tip moment
+and distributed loads by scipy's quad), the textbook steady state of an Euler-Bernoulli beam under a
+harmonic tip force, the compiled model's static equilibrium under gravity, its
 strain energy along a simulated run (C code that does not use the gauges), and finite differences of
 the deflection shape. The static modal solution K delta = Phi(l)^T F is assembled here by quadrature
 from the mode shapes, not by flexarm.modal_integrals.
@@ -10,22 +12,25 @@ from the mode shapes, not by flexarm.modal_integrals.
 The link is the paper's link 1 strip (aluminium, 0.5 m, 4 mm thick along y, 40 mm high along z),
 clamped at eta = 0 and free at the tip. A modal series of the curvature converges slowly: the
 amplitudes fall as 1/omega_n^2 ~ n^-4 while the curvatures grow as n^2, so the error falls as N^-2
-and is largest near the tip. 1e-6 of the root stress takes 600 modes, beyond the solver's
-MAX_MODES = 40 that the dynamics uses (those tests raise the cap: they need the shapes only), and
-holds on 0 <= eta <= 0.7 l (Euler-Bernoulli) or 0.8 l (Timoshenko). With 40 modes the error is
-at most 1.3e-4 on 0 <= eta <= 0.5 l, 2.8e-4 near 0.8 l and up to 3.7e-3 just before the tip.
+and is largest near the tip: with the solver's 40 modes at most 1.3e-4 on 0 <= eta <= 0.5 l, 2.8e-4
+near 0.8 l and up to 3.7e-3 just before the tip. The static correction (LinkLoads: the exact static
+beam's strain of the loads minus the truncated modes' static strain) makes the static tip load exact
+with any number of modes; in motion the modes then carry only the response to the inertia forces,
+which converges as about N^-5 below the first frequency.
 """
 import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.integrate import quad
 from scipy.special import roots_legendre
 
 import flexarm
 from flexarm import Joint, Link, ModeCounts, Robot, Section
 from flexarm import modes as mode_solver
-from flexarm.sensors import GaugeError, GaugeSet, StrainGauges
+from flexarm.modal_integrals import robot_integrals
+from flexarm.sensors import GaugeError, GaugeSet, LinkLoads, StrainGauges, bending_stiffness, first_link_loads
 
 E, G, DENSITY = 70.0e9, 27.0e9, 2700.0
 THICKNESS, HEIGHT, LENGTH = 4.0e-3, 40.0e-3, 0.5     # thickness along y, height along z
@@ -57,38 +62,224 @@ def closed_form_deflection(eta, theory):
     return bending + (LOAD * eta / (5 / 6 * G * AREA) if theory == "timoshenko" else 0.0)
 
 
-def static_tip_load(modes, theory):
-    """delta solving K delta = Phi(l)^T F, K = ∫EI Psi'Psi' (+ ∫kGA (W' - Psi)(W' - Psi)) by
-    Gauss-Legendre quadrature on twice the points that resolve the highest mode."""
+def gauss_rule(modes):
+    """Gauss-Legendre nodes and weights on [0, l], twice the points that resolve the highest mode."""
     x, w = roots_legendre(2 * (48 + math.ceil(max(m.wavenumber for m in modes) * LENGTH)))
-    eta, w = LENGTH / 2 * (x + 1), LENGTH / 2 * w
-    curvature = np.array([m.rotation_d(eta) for m in modes])
+    return LENGTH / 2 * (x + 1), LENGTH / 2 * w
+
+
+def static_modal_solution(modes, theory, tip_force=LOAD, tip_moment=0.0, p=None, m=None):
+    """delta solving K delta = Q, K = ∫EI Psi'Psi' (+ ∫kGA (W' - Psi)(W' - Psi)), Q the virtual work
+    of the tip force and moment and of the force and moment per length p(eta), m(eta) (callables),
+    by quadrature."""
+    eta, w = gauss_rule(modes)
+    curvature = np.array([mode.rotation_d(eta) for mode in modes])
     K = E * I_Z * (curvature * w) @ curvature.T
     if theory == "timoshenko":
-        shear = np.array([m.displacement_d(eta) - m.rotation(eta) for m in modes])
+        shear = np.array([mode.displacement_d(eta) - mode.rotation(eta) for mode in modes])
         K += 5 / 6 * G * AREA * (shear * w) @ shear.T
-    return np.linalg.solve(K, LOAD * np.array([m.displacement(LENGTH) for m in modes]))
+    Q = np.array([tip_force * mode.displacement(LENGTH) + tip_moment * mode.rotation(LENGTH)
+                  + (0.0 if p is None else mode.displacement(eta) @ (w * p(eta)))
+                  + (0.0 if m is None else mode.rotation(eta) @ (w * m(eta))) for mode in modes])
+    return np.linalg.solve(K, Q)
 
 
-def static_stress_error(robot, theory, eta):
-    """|sigma - closed form| / |sigma(0)| at eta from the gauges and the static modal solution."""
+def static_tip_load(modes, theory):
+    """delta solving K delta = Phi(l)^T F (the tip force alone)."""
+    return static_modal_solution(modes, theory)
+
+
+def gauge_stress_error(robot, eta, delta_of, reference, loads=(), scale=None):
+    """|E strain - reference| / scale (default |reference[0]|) at eta, the link's modes at
+    delta_of(modes)."""
     gauges = GaugeSet(1, "y", tuple(eta), fibre=FIBRE)
     sensors = StrainGauges(robot, [gauges])
     modes, columns = sensors.modes_of(gauges)
     x = np.zeros(sensors.ndof)
-    x[list(columns)] = static_tip_load(modes, theory)
-    return np.abs(E * sensors.strain(x) - closed_form_stress(eta)) / abs(closed_form_stress(0.0))
+    x[list(columns)] = delta_of(modes)
+    return np.abs(E * sensors.strain(x, loads) - reference) / (abs(reference[0]) if scale is None else scale)
 
 
-@pytest.mark.parametrize("theory, n_modes, holds_to", [("euler-bernoulli", 600, 0.7), ("timoshenko", 600, 0.8)])
-def test_static_tip_load_gives_mc_over_i_to_1e6(monkeypatch, theory, n_modes, holds_to):
-    """sigma = M c / I to 1e-6 of the root stress with enough modes, on 0 <= eta <= holds_to l (and 0 at
-    the free tip). The Timoshenko strip has no rotary inertia: with it, this strip's modes above the
-    shear cut-off (from mode 160 on) make the series stall near 4e-6 (README, "Strain gauges")."""
-    monkeypatch.setattr(mode_solver, "MAX_MODES", n_modes)
-    eta = np.append(np.linspace(0.0, holds_to * LENGTH, 257), LENGTH)
-    error = static_stress_error(strip(theory, n_modes, rotary=False), theory, eta)
+def static_stress_error(robot, theory, eta, loads=()):
+    """|sigma - closed form| / |sigma(0)| at eta from the gauges and the static modal solution."""
+    eta = np.asarray(eta)
+    return gauge_stress_error(robot, eta, lambda modes: static_tip_load(modes, theory),
+                              closed_form_stress(eta), loads, abs(closed_form_stress(0.0)))
+
+
+@pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
+@pytest.mark.parametrize("n_modes", [1, 3, 40])
+def test_static_correction_gives_mc_over_i_along_the_whole_link(theory, n_modes):
+    """With the tip load given (LinkLoads), sigma = M c / I to 1e-6 of the root stress along the whole
+    link, free tip included, with the solver's own modes (rotary inertia included; 4e-12 measured),
+    where the modal strain alone is off by 1.5e-1 (1 mode) to 3.7e-3 (40 modes)."""
+    eta = np.linspace(0.0, LENGTH, 801)
+    robot = strip(theory, n_modes)
+    corrected = static_stress_error(robot, theory, eta, [LinkLoads(1, "y", tip_force=LOAD)])
+    assert corrected.max() < 1e-6, (eta[corrected.argmax()], corrected.max())
+    assert static_stress_error(robot, theory, eta).max() > 3e-3
+
+
+@pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
+def test_static_correction_of_tip_moment_and_distributed_loads(theory):
+    """A tip force and moment, a linear force per length and a uniform moment per length together:
+    the corrected strain is -c M(eta) / I with M(eta) = M_t + F (l - eta) + ∫_eta^l p(s)(s - eta) ds
+    + ∫_eta^l m(s) ds (integrated here by scipy's quad) to 1e-6 along the link, with 3 modes."""
+    F, Mt, p0, p1, m0 = 0.7, -0.05, -2.0, 3.0, 0.4
+    p, m = (lambda s: p0 + p1 * s), (lambda s: m0 + 0.0 * s)
+    eta = np.linspace(0.0, LENGTH, 201)
+    moment = np.array([Mt + F * (LENGTH - e) + quad(lambda s: p(s) * (s - e), e, LENGTH)[0]
+                       + quad(m, e, LENGTH)[0] for e in eta])
+    loads = [LinkLoads(1, "y", tip_force=F, tip_moment=Mt, distributed=(p0, p1), distributed_moment=(m0,))]
+    error = gauge_stress_error(strip(theory, 3), eta,
+                               lambda modes: static_modal_solution(modes, theory, F, Mt, p, m),
+                               -moment * FIBRE / I_Z, loads)
     assert error.max() < 1e-6, (eta[error.argmax()], error.max())
+
+
+def test_static_correction_in_both_bending_planes():
+    """Tip forces along y and z and a tip moment in the x-z plane on a Timoshenko link with y and z
+    modes: the +z fibre reads -c (M_t + F_z (l - eta)) / I_y, the +y fibre -c F_y (l - eta) / I_z, to 1e-6
+    with 2 and 3 modes (Psi, M_t in the sense of the slope dW/deta in both planes), where the modal
+    strain alone is off by more than 1e-2."""
+    robot = strip("timoshenko", 2)
+    robot = replace(robot, links=(replace(robot.links[0], modes=ModeCounts(y=2, z=3)),))
+    eta = np.linspace(0.0, LENGTH, 201)
+    forces = {"y": (0.8, 0.0, FIBRE, I_Z), "z": (-0.3, 0.02, HEIGHT / 2, I_Y)}
+    sets = [GaugeSet(1, family, tuple(eta), fibre=c) for family, (_, _, c, _) in forces.items()]
+    sensors = StrainGauges(robot, sets)
+    x = np.zeros(sensors.ndof)
+    for gauges, (F, Mt, c, inertia) in zip(sets, forces.values()):
+        modes, columns = sensors.modes_of(gauges)
+        nodes, w = gauss_rule(modes)
+        curvature = np.array([m.rotation_d(nodes) for m in modes])
+        shear = np.array([m.displacement_d(nodes) - m.rotation(nodes) for m in modes])
+        K = E * inertia * (curvature * w) @ curvature.T + 5 / 6 * G * AREA * (shear * w) @ shear.T
+        x[list(columns)] = np.linalg.solve(K, [F * m.displacement(LENGTH) + Mt * m.rotation(LENGTH) for m in modes])
+    loads = [LinkLoads(1, family, tip_force=F, tip_moment=Mt) for family, (F, Mt, _, _) in forces.items()]
+    strains = sensors.strain(x, loads)
+    for gauges, (F, Mt, c, inertia) in zip(sets, forces.values()):
+        exact = -c * (Mt + F * (LENGTH - eta)) / (E * inertia)
+        error = np.abs(strains[sensors.rows_of(gauges)] - exact).max() / np.abs(exact).max()
+        modal = np.abs(sensors.strain(x)[sensors.rows_of(gauges)] - exact).max() / np.abs(exact).max()
+        assert error < 1e-6 and modal > 1e-2, (gauges.family, error, modal)
+
+
+def harmonic_curvature(eta, omega):
+    """W'' of the Euler-Bernoulli strip (no rotary inertia) in steady state under the tip force
+    LOAD cos(omega t): EI W'''' = rhoA omega^2 W, W(0) = W'(0) = 0, W''(l) = 0, EI W'''(l) = -F, in
+    the textbook basis cos, sin, cosh, sinh of beta eta."""
+    b = (DENSITY * AREA * omega ** 2 / (E * I_Z)) ** 0.25
+    basis = [lambda x: np.array([np.cos(b * x), np.sin(b * x), np.cosh(b * x), np.sinh(b * x)]),
+             lambda x: b * np.array([-np.sin(b * x), np.cos(b * x), np.sinh(b * x), np.cosh(b * x)]),
+             lambda x: b ** 2 * np.array([-np.cos(b * x), -np.sin(b * x), np.cosh(b * x), np.sinh(b * x)]),
+             lambda x: b ** 3 * np.array([np.sin(b * x), -np.cos(b * x), np.sinh(b * x), np.cosh(b * x)])]
+    conditions = np.array([basis[0](0.0), basis[1](0.0), basis[2](LENGTH), basis[3](LENGTH)])
+    return np.linalg.solve(conditions, [0.0, 0.0, 0.0, -LOAD / (E * I_Z)]) @ basis[2](np.asarray(eta))
+
+
+def test_static_correction_leaves_the_modes_only_the_inertia_forces_in_motion():
+    """In steady state under a harmonic tip force at half the first frequency, the modal amplitudes
+    (K - omega^2 M)^-1 Q plus the static correction of the tip force converge to the closed-form
+    strain fast (3 modes 4.7e-6, 10 modes 1.3e-8 of the root strain, about N^-5), the modal strain
+    alone as N^-1 (3.6e-2, 1.1e-2): the modes carry only the response to the inertia forces."""
+    eta = np.linspace(0.0, LENGTH, 201)
+    loads = [LinkLoads(1, "y", tip_force=LOAD)]
+    for n_modes, bound in ((3, 1e-5), (10, 5e-8)):
+        robot = strip("euler-bernoulli", n_modes, rotary=False)
+        omega = 0.5 * mode_solver.link_modes(robot.links[0], "y", 1)[0].omega
+
+        def harmonic(modes):
+            nodes, w = gauss_rule(modes)
+            W = np.array([m.displacement(nodes) for m in modes])
+            curvature = np.array([m.rotation_d(nodes) for m in modes])
+            dynamic = E * I_Z * (curvature * w) @ curvature.T - omega ** 2 * DENSITY * AREA * (W * w) @ W.T
+            return np.linalg.solve(dynamic, LOAD * np.array([m.displacement(LENGTH) for m in modes]))
+        reference = -E * FIBRE * harmonic_curvature(eta, omega)
+        corrected = gauge_stress_error(robot, eta, harmonic, reference, loads)
+        modal = gauge_stress_error(robot, eta, harmonic, reference)
+        assert corrected.max() < bound and modal.max() > 1e-2, (n_modes, corrected.max(), modal.max())
+
+
+def sagged_strip(theory):
+    """The strip with a 0.2 kg tip mass under gravity along -y_1 (its joint at rest: frame 1 is the
+    base frame), three y modes."""
+    robot = strip(theory, 3)
+    return replace(robot, name="strain_sagged_strip", links=(replace(robot.links[0], tip_mass=0.2),),
+                   gravity=(0.0, -9.81, 0.0))
+
+
+@pytest.mark.parametrize("theory, angle", [("euler-bernoulli", 0.0), ("timoshenko", 0.3)])
+def test_sagged_link_of_the_compiled_model_reads_mc_over_i(built_model, theory, angle):
+    """The compiled model's static equilibrium with the joint locked at q (Model.equilibrium), its
+    gauges read with first_link_loads (gravity on the tip mass and on the link): -c M / I with
+    M(eta) = -g cos(q) (M_tip (l - eta) + rhoA (l - eta)^2 / 2) to 1e-6 of the root stress along the
+    link with 3 modes (7e-16 measured), where the modal strain alone is off by 5.7e-3."""
+    robot = sagged_strip(theory)
+    model = built_model(sagged_strip("timoshenko")).with_parameters(robot)
+    x = model.equilibrium(x_guess=np.array([angle, 0.0, 0.0, 0.0]), locked_joints=True)
+    g, tip, rho_a = 9.81 * math.cos(angle), robot.links[0].tip_mass, robot.links[0].section.mass_per_length
+    eta = np.linspace(0.0, LENGTH, 201)
+    stress = -g * (tip * (LENGTH - eta) + rho_a * (LENGTH - eta) ** 2 / 2) * -FIBRE / I_Z
+    sensors = StrainGauges(model, [GaugeSet(1, "y", tuple(eta), fibre=FIBRE)])
+    loads = first_link_loads(robot, x[0], 0.0)
+    error = np.abs(E * sensors.strain(x, loads) - stress) / abs(stress[0])
+    assert error.max() < 1e-6, (eta[error.argmax()], error.max())
+    assert np.abs(E * sensors.strain(x) - stress).max() > 5e-3 * abs(stress[0])
+
+
+def hub_strip(n_modes):
+    """The strip without gravity, its hub free (no rotor, no friction), with n_modes y modes."""
+    return replace(strip("timoshenko", n_modes), name=f"strain_hub_strip_{n_modes}")
+
+
+HUB_TORQUE, HUB_RAMP = 2e-3, 0.4
+
+
+def hub_torque(t, x=None, xd=None):
+    """A smooth torque pulse, tau_0 sin^2(pi t / T) [N m]: slow against the strip's modes."""
+    return [HUB_TORQUE * math.sin(math.pi * min(t, HUB_RAMP) / HUB_RAMP) ** 2]
+
+
+@pytest.fixture(scope="module")
+def hub_runs(built_model):
+    """The hub strip with 3 and 6 modes driven by hub_torque for 0.4 s; per run the time, the
+    gauges' modal and corrected strains at 51 points along the link, and the torque."""
+    eta = tuple(np.linspace(0.0, LENGTH, 51))
+    runs = {}
+    for n_modes in (3, 6):
+        model = built_model(hub_strip(n_modes))
+        result = flexarm.simulate(model, hub_torque, HUB_RAMP, output_rate=250.0, rtol=1e-10, atol=1e-13)
+        qdd = np.array([model.accel(x, xd, hub_torque(t))[0] for t, x, xd in zip(result.t, result.x, result.xd)])
+        sensors = StrainGauges(model, [GaugeSet(1, "y", eta, fibre=FIBRE)])
+        loads = first_link_loads(model.robot, result.x[:, 0], qdd)
+        runs[n_modes] = (result.t, sensors.strain(result.x), sensors.strain(result.x, loads),
+                         np.array([hub_torque(t)[0] for t in result.t]))
+    return runs
+
+
+def test_driven_link_root_strain_is_the_joint_torque(hub_runs):
+    """A link driven by a hub without inertia: the root's bending moment is the joint torque (Newton
+    about the joint axis; the sections' rotary inertia included), so the root gauge reads c tau / (E I).
+    With first_link_loads 3 modes give it to 1e-6 of its peak (3.4e-8 measured; the rest grows as
+    tau^2: the centrifugal softening of a model without geometric stiffening); the modal strain is
+    off by 1.4e-3."""
+    t, modal, corrected, tau = hub_runs[3]
+    reference = FIBRE * tau / (E * I_Z)
+    scale = np.abs(reference).max()
+    assert np.abs(corrected[:, 0] - reference).max() < 1e-6 * scale
+    assert np.abs(modal[:, 0] - reference).max() > 1e-3 * scale
+
+
+def test_driven_link_corrected_strain_converges_along_the_link(hub_runs):
+    """Along the whole driven link, 3 modes with the static correction agree with 6 modes to 1e-4 of
+    the peak root strain (3.3e-5 measured), the modal strains to only 1.2e-3: the modes carry the
+    response to the inertia forces, the loads the rest."""
+    (t3, modal3, corrected3, _), (t8, modal8, corrected8, _) = hub_runs[3], hub_runs[6]
+    np.testing.assert_array_equal(t3, t8)
+    scale = np.abs(corrected8[:, 0]).max()
+    assert np.abs(corrected3 - corrected8).max() < 1e-4 * scale
+    assert np.abs(modal3 - modal8).max() > 1e-3 * scale
 
 
 @pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
@@ -319,3 +510,111 @@ def test_bad_channels_are_refused(gauged_run):
         once.with_channels({"s": ("m", np.ones(n))})
     with pytest.raises(KeyError, match="no channel 'x'"):
         once.channel("x")
+def test_static_correction_along_a_history_is_linear_in_the_loads(gauged_run):
+    """Loads given as histories (arrays over the samples) correct every sample like the same loads
+    given as numbers, in strain, channels and bridge outputs; link 2's z gauges stay modal."""
+    robot, _, _, _, result, _ = gauged_run
+    sets = [GaugeSet(2, "y", (0.05, 0.15, 0.3), fibre=0.75e-3, gauge_factor=2.1, arms=2),
+            GaugeSet(2, "z", (0.1,), fibre=1e-3)]
+    sensors = StrainGauges(robot, sets)
+    n = len(result.t)
+    force, moment = np.linspace(-0.3, 0.5, n), np.cos(np.linspace(0.0, 3.0, n))
+    history = [LinkLoads(2, "y", tip_force=force, tip_moment=0.1, distributed=(moment,))]
+    strains = sensors.strain(result.x, history)
+    for k in (0, n // 2, n - 1):
+        once = [LinkLoads(2, "y", tip_force=force[k], tip_moment=0.1, distributed=(moment[k],))]
+        np.testing.assert_allclose(strains[k], sensors.strain(result.x[k], once), rtol=1e-13, atol=1e-20)
+    np.testing.assert_array_equal(strains[:, 3], sensors.strain(result.x)[:, 3])
+    assert np.abs(strains[:, :3] - sensors.strain(result.x)[:, :3]).max() > 1e-6
+    channels = sensors.channels(result, history)
+    np.testing.assert_array_equal(channels["eps2y_2"][1], strains[:, 1])
+    np.testing.assert_allclose(channels["eps2y_2_bridge"][1], 2.1 * 2 / 4 * strains[:, 1], rtol=1e-15)
+    with pytest.raises(GaugeError, match="the loads are a history of"):
+        sensors.strain(result.x[:3], history)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(link=0, family="y"), "link: must be a 1-based link number"),
+    (dict(link=1, family="axial"), "family: the static correction is for bending"),
+    (dict(link=1, family="y", tip_force=math.inf), "tip_force: must be a finite number"),
+    (dict(link=1, family="y", tip_moment="1"), "tip_moment: must be a finite number"),
+    (dict(link=1, family="z", distributed=1.0), "distributed: must be a tuple of polynomial coefficients"),
+    (dict(link=1, family="z", distributed_moment=(0.0, np.zeros((2, 2)))), r"distributed_moment\[1\]: must be"),
+])
+def test_bad_loads_name_the_field(kwargs, message):
+    with pytest.raises(GaugeError, match=message):
+        LinkLoads(**kwargs)
+
+
+def test_loads_that_no_gauge_reads_or_of_different_lengths_are_refused():
+    sensors = StrainGauges(strip("timoshenko", 2), [GaugeSet(1, "y", (0.1, 0.2), fibre=FIBRE)])
+    x = np.zeros((4, sensors.ndof))
+    with pytest.raises(GaugeError, match="no gauge set of this StrainGauges reads link 1's z strain"):
+        sensors.strain(x, [LinkLoads(1, "z", tip_force=1.0)])
+    with pytest.raises(GaugeError, match="its histories have different lengths"):
+        sensors.strain(x, [LinkLoads(1, "y", tip_force=np.ones(4), tip_moment=np.ones(3))])
+    with pytest.raises(GaugeError, match="the loads' histories have different lengths"):
+        sensors.strain(x, [LinkLoads(1, "y", tip_force=np.ones(4)), LinkLoads(1, "y", tip_force=np.ones(3))])
+    with pytest.raises(GaugeError, match="loads must be a sequence of LinkLoads"):
+        sensors.strain(x, [(1, "y", 1.0)])
+    with pytest.raises(GaugeError, match="reads link 2's y strain"):
+        sensors.strain(x, [LinkLoads(2, "y", tip_force=1.0)])
+
+
+def test_the_corrections_stiffness_is_the_models():
+    """bending_stiffness (the static correction's K, computed alone) equals the K of the model's modal
+    integrals on each bending family, to 1e-13 of its largest entry."""
+    robot = strip("timoshenko", 3)
+    robot = replace(robot, links=(replace(robot.links[0], modes=ModeCounts(y=3, z=2, axial=1), tip_mass=0.1),))
+    integrals = robot_integrals(robot)[0]
+    sensors = StrainGauges(robot, [GaugeSet(1, family, (0.1,), fibre=1e-3) for family in ("y", "z")])
+    for gauges in sensors.gauge_sets:
+        modes, _ = sensors.modes_of(gauges)
+        family = [k for k, m in enumerate(integrals.modes) if m.family == gauges.family]
+        K = integrals.K[np.ix_(family, family)]
+        np.testing.assert_allclose(bending_stiffness(robot.links[0], gauges.family, modes), K,
+                                   rtol=0, atol=1e-13 * np.abs(K).max())
+
+
+def test_first_link_loads_see_gravity_in_the_models_frame_1(flexible_1link, built_model):
+    """With a twisted joint (alpha, theta0) and gravity off every axis, first_link_loads' weight per
+    length is rhoA R_1^T g with R_1 the compiled model's orientation of the undeformed link's tip frame
+    (frame 1), to 1e-14; with q_ddot the y plane adds -rhoA q_ddot eta, the tip mass -M q_ddot l."""
+    robot = flexible_1link
+    model = built_model(robot)
+    link = robot.links[0]
+    for q, qdd in ((0.0, 0.0), (0.7, -3.0), (-2.5, 1.5)):
+        x = np.zeros(model.ndof)
+        x[0] = q
+        gravity = model.frame_poses(x)[0][:3, :3].T @ np.array(robot.gravity)
+        y, z = first_link_loads(robot, q, qdd)
+        rho_a, tip = link.section.mass_per_length, link.tip_mass
+        np.testing.assert_allclose([y.distributed[0], z.distributed[0]], rho_a * gravity[1:], rtol=1e-14)
+        np.testing.assert_allclose([y.distributed[1], y.tip_force, z.tip_force],
+                                   [-rho_a * qdd, tip * (gravity[1] - qdd * link.length), tip * gravity[2]],
+                                   rtol=1e-14, atol=1e-15)
+        assert (y.family, z.family, z.tip_moment, z.distributed_moment) == ("y", "z", 0.0, ())
+    with pytest.raises(TypeError, match="first_link_loads"):
+        first_link_loads("arm", 0.0, 0.0)
+
+
+@pytest.mark.parametrize("theory", ["euler-bernoulli", "timoshenko"])
+def test_estimate_with_the_known_load_recovers_the_modes_static_solution(theory):
+    """Three gauges reading the closed-form strains of the static tip load, estimated with that load
+    given: the three modes' static solution K delta = Q to 1e-10 (its deflection 0.144 % off the
+    closed form, the truncation error of a 3-mode static solution), where the plain estimate is
+    0.25 % off; loads on another link or family are refused."""
+    robot = strip(theory, 3)
+    gauges = GaugeSet(1, "y", (0.1 * LENGTH, 0.4 * LENGTH, 0.7 * LENGTH), fibre=FIBRE)
+    sensors = StrainGauges(robot, [GaugeSet(1, "y", (0.2,), fibre=FIBRE)])      # any set on the robot
+    strains = closed_form_stress(gauges.positions) / E
+    load = [LinkLoads(1, "y", tip_force=LOAD)]
+    estimate = sensors.estimate(gauges, strains, load)
+    np.testing.assert_allclose(estimate.delta, static_tip_load(estimate.modes, theory), rtol=1e-10)
+    eta = np.linspace(0.0, LENGTH, 201)
+    exact = closed_form_deflection(eta, theory)
+    corrected = np.abs(estimate.deflection(eta) - exact).max() / exact[-1]
+    plain = np.abs(sensors.estimate(gauges, strains).deflection(eta) - exact).max() / exact[-1]
+    assert corrected < 1.6e-3 < 2.0e-3 < plain, (corrected, plain)
+    with pytest.raises(GaugeError, match="are not on the gauges' link 1 and family 'y'"):
+        sensors.estimate(gauges, strains, [LinkLoads(1, "z", tip_force=LOAD)])

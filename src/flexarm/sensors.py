@@ -23,6 +23,12 @@ the gauge's family with amplitudes delta_k:
   surface strain of a circular section; for another section give the radius that makes
   ``c Phi'`` the gauge's strain).
 
+Static correction (docs/model.md, "Strain gauges"): the modal bending strain converges slowly (N^-2,
+worst at the free tip). Given the loads on a link (:class:`LinkLoads`; :func:`first_link_loads` for
+link 1's gravity and hub motion), :meth:`StrainGauges.strain` adds the exact static beam's strain of
+the loads minus the truncated modes' static strain (the mode-acceleration method): exact in statics
+with any number of modes, and in motion the modes carry only the response to the inertia forces.
+
 A bridge's output is ``V_out / V_ex = gauge_factor * arms / 4 * eps`` with ``arms`` active gauges
 (1: quarter bridge; 2: the half bridge of two gauges on opposite faces, which doubles the bending
 strain and cancels the axial strain and temperature; 4: full bridge). SymPy is not imported here.
@@ -35,9 +41,11 @@ from numbers import Real
 
 import numpy as np
 
-from .modal_integrals import shape_link
+from scipy.special import roots_legendre
+
+from .modal_integrals import quadrature_points, shape_link
 from .modes import Mode, link_modes
-from .robot import FAMILIES, Robot
+from .robot import FAMILIES, Robot, require_robot
 from .structure import structure_of
 
 MAX_CONDITION = 1.0e10
@@ -45,6 +53,8 @@ MAX_CONDITION = 1.0e10
 beyond it the least-squares modal coordinates amplify the round-off of the strains (1e-16) past 1e-6."""
 
 BRIDGE_ARMS = (1, 2, 4)
+BENDING_STIFFNESS = {"y": ("EI_z", "kGA_y"), "z": ("EI_y", "kGA_z")}
+"""The section's bending and shear stiffness of each bending family (docs/model.md, "Mode shapes")."""
 STRAIN_UNITS = {"y": "m/m", "z": "m/m", "axial": "m/m", "torsion": "rad"}
 
 
@@ -140,6 +150,154 @@ class GaugeSet:
         sign = 1.0 if self.family == "torsion" else -1.0
         curvature = np.array([m.rotation_d(eta) for m in modes]).reshape(len(modes), eta.size).T
         return sign * self.fibre * curvature
+
+
+@dataclass(frozen=True)
+class LinkLoads:
+    """The loads on one link in one bending plane, for the static correction of its gauges' strain.
+
+    Every value is a number or, for a time history, an array of shape (N,) (one per sample). The
+    signs are the modes' (docs/model.md, "Strain gauges"): a force does work on the deflection W, a
+    moment on the section rotation Psi.
+
+    Attributes
+    ----------
+    link : int
+        1-based link.
+    family : {"y", "z"}
+        The bending plane: forces along y_i (family y) or z_i (family z).
+    tip_force : float or ndarray
+        F [N] at eta = l, along W: the force of the next joint (the outboard links and the payload)
+        on the tip, and the weight and frame inertia of a tip mass that the modes carry.
+    tip_moment : float or ndarray
+        M_t [N m] at eta = l, conjugate to Psi(l) (about z_i for family y, about -y_i for family z).
+    distributed : tuple of (float or ndarray)
+        Coefficients c_0, c_1, ... of the force per length p(eta) = sum_j c_j eta^j [N/m^(j+1)]
+        (gravity and the frame's acceleration give a polynomial of degree 1).
+    distributed_moment : tuple of (float or ndarray)
+        Coefficients of the moment per length m(eta) = sum_j d_j eta^j [N m/m^(j+1)], conjugate to Psi
+        (the section's rotary inertia in an accelerating frame).
+    """
+
+    link: int
+    family: str
+    tip_force: object = 0.0
+    tip_moment: object = 0.0
+    distributed: tuple = ()
+    distributed_moment: tuple = ()
+
+    def __post_init__(self):
+        where = f"LinkLoads(link={self.link!r}, family={self.family!r})"
+        if isinstance(self.link, bool) or not isinstance(self.link, int) or self.link < 1:
+            raise GaugeError(f"{where}.link: must be a 1-based link number, got {self.link!r}")
+        if self.family not in BENDING_STIFFNESS:
+            raise GaugeError(f"{where}.family: the static correction is for bending, one of "
+                             f"{tuple(BENDING_STIFFNESS)}, got {self.family!r}")
+        for name in ("distributed", "distributed_moment"):
+            value = getattr(self, name)
+            if not isinstance(value, (tuple, list)):
+                raise GaugeError(f"{where}.{name}: must be a tuple of polynomial coefficients, got {value!r}")
+            object.__setattr__(self, name, tuple(value))
+        for name, value in self._named_components():
+            array = np.asarray(value, dtype=float) if _numeric(value) else None
+            if array is None or array.ndim > 1 or not np.all(np.isfinite(array)):
+                raise GaugeError(f"{where}.{name}: must be a finite number or an array of shape (N,), "
+                                 f"got {value!r}")
+
+    def _named_components(self):
+        return ([("tip_force", self.tip_force), ("tip_moment", self.tip_moment)]
+                + [(f"distributed[{j}]", c) for j, c in enumerate(self.distributed)]
+                + [(f"distributed_moment[{j}]", d) for j, d in enumerate(self.distributed_moment)])
+
+    def components(self) -> list[np.ndarray]:
+        """The load's values in :func:`_unit_load_fields` order, each a float array of shape () or (N,)."""
+        return [np.asarray(value, dtype=float) for _, value in self._named_components()]
+
+
+def first_link_loads(robot: Robot, q, qdd) -> tuple[LinkLoads, ...]:
+    """The loads of gravity and of joint 1's motion on link 1, one :class:`LinkLoads` per bending
+    family with modes (numbers, or histories for arrays q, qdd of shape (N,)).
+
+    Frame 1 turns about the fixed axis z_1 at the rate qd, so in frame 1 the point eta of the
+    undeformed centre line accelerates by ``(-qd² eta, qdd eta, 0)`` and gravity is
+    ``g_1 = (RotX(alpha_1) RotZ(theta0_1 + q))^T g``: per length ``p_y = rhoA (g_1y - qdd eta)``,
+    ``p_z = rhoA g_1z`` and the sections' moment ``-J_zz qdd`` (family y); at the tip the tip mass's
+    ``M (g_1y - qdd l)``, ``M g_1z`` and ``-J_tip,zz qdd``. (The centripetal part is axial, so qd does
+    not enter; the centrifugal force of the bent link is an inertia force of its elastic motion.) These
+    are all the loads on a one-link arm; on a longer arm add the tip force and moment of the
+    outboard links as another LinkLoads on link 1 (loads add).
+    """
+    robot = require_robot(robot, "first_link_loads()")
+    q, qdd = np.asarray(q, dtype=float), np.asarray(qdd, dtype=float)
+    joint, link = robot.joints[0], robot.links[0]
+    g = np.asarray(robot.gravity, dtype=float)
+    ca, sa = math.cos(joint.alpha), math.sin(joint.alpha)
+    h = (g[0], ca * g[1] + sa * g[2], -sa * g[1] + ca * g[2])          # RotX(alpha)^T g
+    phi = joint.theta0 + q
+    g_y, g_z = -np.sin(phi) * h[0] + np.cos(phi) * h[1], h[2] + 0.0 * phi   # RotZ(phi)^T h
+    rho_a, M, l = link.section.mass_per_length, link.tip_mass, link.length
+    loads = []
+    if link.modes.y:
+        loads.append(LinkLoads(1, "y", tip_force=M * (g_y - qdd * l), tip_moment=-link.tip_inertia[2] * qdd,
+                               distributed=(rho_a * g_y, -rho_a * qdd),
+                               distributed_moment=(-link.section.rotary_inertia[2] * qdd,)))
+    if link.modes.z:
+        loads.append(LinkLoads(1, "z", tip_force=M * g_z, distributed=(rho_a * g_z,)))
+    return tuple(loads)
+
+
+def _numeric(value) -> bool:
+    try:
+        return np.asarray(value).dtype.kind in "iuf" and not isinstance(value, bool)
+    except (TypeError, ValueError):
+        return False
+
+
+def _unit_load_fields(loads: LinkLoads, link, eta: np.ndarray, modes):
+    """The bending moment EI Psi' that each unit load component gives at eta, from the static beam
+    (closed form, the same for Timoshenko and Euler-Bernoulli: the shear does not enter the moment),
+    and its generalised force on each mode.
+
+    For a clamped link with F, M_t at the tip, p(eta) and m(eta) along it, equilibrium of the part
+    beyond eta gives ``EI Psi'(eta) = M_t + F (l - eta) + ∫_eta^l p(s) (s - eta) ds + ∫_eta^l m(s) ds``;
+    the generalised force on mode k is ``F W_k(l) + M_t Psi_k(l) + ∫p W_k + ∫m Psi_k``.
+
+    Returns
+    -------
+    moments : ndarray, shape (components, eta.size)
+    forces : ndarray, shape (components, len(modes))
+    """
+    l = link.length
+    x, w = roots_legendre(quadrature_points(link, modes) + len(loads.distributed) + len(loads.distributed_moment))
+    nodes, weights = l / 2 * (x + 1), l / 2 * w
+    W = np.array([m.displacement(nodes) for m in modes])
+    Psi = np.array([m.rotation(nodes) for m in modes])
+    tip = np.array([m.fields(l) for m in modes])
+    moments = [l - eta, np.ones(eta.shape)]
+    forces = [tip[:, 0], tip[:, 3]]
+    for j in range(len(loads.distributed)):
+        moments.append((l ** (j + 2) - eta ** (j + 2)) / (j + 2) - eta * (l ** (j + 1) - eta ** (j + 1)) / (j + 1))
+        forces.append(W @ (weights * nodes ** j))
+    for j in range(len(loads.distributed_moment)):
+        moments.append((l ** (j + 1) - eta ** (j + 1)) / (j + 1))
+        forces.append(Psi @ (weights * nodes ** j))
+    return np.array(moments), np.array(forces)
+
+
+def bending_stiffness(link, family: str, modes) -> np.ndarray:
+    """K of one bending family's modes, ``∫EI Psi'Psi' (+ ∫kGA (W' - Psi)(W' - Psi) for Timoshenko)``:
+    the model's modal stiffness (eq. 38, :mod:`flexarm.modal_integrals`) by the same Gauss rule,
+    without the link's other integrals (those of 40 modes take seconds); shape (modes, modes)."""
+    x, w = roots_legendre(quadrature_points(link, modes))
+    nodes, weights = link.length / 2 * (x + 1), link.length / 2 * w
+    EI_name, kGA_name = BENDING_STIFFNESS[family]
+    fields = np.array([m.fields(nodes) for m in modes])            # (modes, 5, nodes)
+    curvature = fields[:, 4]
+    K = getattr(link.section, EI_name) * (curvature * weights) @ curvature.T
+    if link.theory == "timoshenko":
+        shear = fields[:, 1] - fields[:, 3]
+        K += getattr(link.section, kGA_name) * (shear * weights) @ shear.T
+    return K
 
 
 @dataclass(frozen=True)
@@ -259,28 +417,94 @@ class StrainGauges:
             start += len(g.positions)
         raise GaugeError(f"rows_of: {gauges!r} is not one of this StrainGauges' gauge sets")
 
-    def strain(self, x) -> np.ndarray:
-        """The gauges' strains at x of shape (ndof,) or (N, ndof): shape (gauges,) or (N, gauges)."""
+    def strain(self, x, loads=()) -> np.ndarray:
+        """The gauges' strains at x of shape (ndof,) or (N, ndof): shape (gauges,) or (N, gauges).
+
+        Without ``loads``: the modal strain S x. With a sequence of :class:`LinkLoads` (numbers, or
+        arrays of shape (N,) along a history): S x plus their :meth:`static_correction`, the strain the
+        truncated modes miss (docs/model.md, "Strain gauges": the mode-acceleration method).
+        """
         x = np.asarray(x, dtype=float)
         if x.shape[-1:] != (self.ndof,) or x.ndim > 2:
             raise ValueError(f"x must have shape ({self.ndof},) or (N, {self.ndof}), got {x.shape}")
-        return x @ self.matrix.T
+        modal = x @ self.matrix.T
+        if not loads:
+            return modal
+        correction = self.static_correction(loads)
+        if correction.ndim == 2 and correction.shape[0] != (x.shape[0] if x.ndim == 2 else None):
+            raise GaugeError(f"strain: the loads are a history of {correction.shape[0]} samples, x has "
+                             f"shape {x.shape}")
+        return modal + correction
 
-    def bridge_output(self, x) -> np.ndarray:
-        """V_out / V_ex of every gauge's bridge at x (module docstring); every set needs a gauge_factor."""
+    def static_correction(self, loads) -> np.ndarray:
+        """The strain that a link's truncated modes miss under quasi-static loads, at every gauge.
+
+        For each :class:`LinkLoads` and each gauge set on its link and family: the exact static beam's
+        strain ``-c M(eta) / EI`` of the loads minus the strain of the modes' static solution
+        ``K delta = Q`` (the residual flexibility of the truncated modes), so that ``S x`` plus this is
+        exact for a link in static equilibrium under the loads, whatever the number of modes, and in
+        motion leaves to the modes only the response to the elastic inertia forces, which they
+        represent well (the mode-acceleration method). Loads on one link and family add.
+
+        Returns
+        -------
+        ndarray, shape (gauges,) or (N, gauges)
+            Zero at gauges of other links and families.
+        """
+        loads = tuple(loads)
+        if not all(isinstance(L, LinkLoads) for L in loads):
+            raise GaugeError(f"static_correction: loads must be a sequence of LinkLoads, got {loads!r}")
+        parts = []
+        for L in loads:
+            matrix = self._correction_matrix(L)
+            try:
+                values = np.stack(np.broadcast_arrays(*L.components()), axis=-1)
+            except ValueError:
+                raise GaugeError(f"LinkLoads(link={L.link}, family={L.family!r}): its histories have different "
+                                 f"lengths {[np.shape(c) for c in L.components()]}") from None
+            parts.append(values @ matrix.T)
+        try:
+            return sum(np.broadcast_arrays(*parts))
+        except ValueError:
+            raise GaugeError(f"static_correction: the loads' histories have different lengths "
+                             f"{[p.shape[:-1] for p in parts]}") from None
+
+    def _correction_matrix(self, loads):
+        """Gauge strain per unit of each of the loads' components, shape (gauges, components)."""
+        where = f"LinkLoads(link={loads.link}, family={loads.family!r})"
+        sets = [g for g in self.gauge_sets if (g.link, g.family) == (loads.link, loads.family)]
+        if not sets:
+            raise GaugeError(f"{where}: no gauge set of this StrainGauges reads link {loads.link}'s "
+                             f"{loads.family} strain, so these loads would be lost")
+        link = self.robot.links[loads.link - 1]
+        modes, _ = self.modes_of(sets[0])
+        stiffness = bending_stiffness(link, loads.family, modes)
+        EI = getattr(link.section, BENDING_STIFFNESS[loads.family][0])
+        matrix = np.zeros((self.matrix.shape[0], 2 + len(loads.distributed) + len(loads.distributed_moment)))
+        for g in sets:
+            eta = np.asarray(g.positions)
+            moments, forces = _unit_load_fields(loads, link, eta, modes)
+            exact = -g.fibre * moments.T / EI
+            matrix[self.rows_of(g)] = exact - g.strain_rows(modes) @ np.linalg.solve(stiffness, forces.T)
+        return matrix
+
+    def bridge_output(self, x, loads=()) -> np.ndarray:
+        """V_out / V_ex of every gauge's bridge at x (module docstring; ``loads`` as in :meth:`strain`);
+        every set needs a gauge_factor."""
         missing = [g.prefix for g in self.gauge_sets if g.gauge_factor is None]
         if missing:
             raise GaugeError(f"bridge_output: the gauge sets {missing} have no gauge_factor")
         factor = np.array([g.gauge_factor * g.arms / 4.0 for g in self.gauge_sets for _ in g.positions])
-        return self.strain(x) * factor
+        return self.strain(x, loads) * factor
 
-    def channels(self, result) -> dict[str, tuple[str, np.ndarray]]:
+    def channels(self, result, loads=()) -> dict[str, tuple[str, np.ndarray]]:
         """The strain history of every gauge of a SimulationResult (and the bridge outputs of the sets
-        with a gauge factor), ``{name: (unit, values (N,))}`` in gauge order."""
+        with a gauge factor), ``{name: (unit, values (N,))}`` in gauge order; ``loads`` as in
+        :meth:`strain`, their histories sampled at ``result.t``."""
         if result.coordinates != structure_of(self.robot).coordinates():
             raise GaugeError(f"the result's coordinates {result.coordinates} are not the robot's "
                              f"{structure_of(self.robot).coordinates()}")
-        strains = self.strain(result.x)
+        strains = self.strain(result.x, loads)
         out = {name: (unit, strains[:, k]) for k, (name, unit) in enumerate(zip(self.names, self.units))}
         start = 0
         for g in self.gauge_sets:
@@ -290,11 +514,11 @@ class StrainGauges:
             start += len(g.positions)
         return out
 
-    def add_to(self, result):
+    def add_to(self, result, loads=()):
         """``result`` with the gauges' :meth:`channels` as extra named columns (CSV and NPZ)."""
-        return result.with_channels(self.channels(result))
+        return result.with_channels(self.channels(result, loads))
 
-    def estimate(self, gauges: GaugeSet, strains) -> DeflectionEstimate:
+    def estimate(self, gauges: GaugeSet, strains, loads=()) -> DeflectionEstimate:
         """The modal coordinates of the gauges' link and family that best explain measured strains.
 
         Parameters
@@ -303,6 +527,10 @@ class StrainGauges:
             One of :attr:`gauge_sets` or any set on this robot.
         strains : array-like, shape (gauges,) or (N, gauges)
             Its strains (a time history row by row) [m/m; rad for torsion].
+        loads : sequence of LinkLoads, optional
+            Known loads on the gauges' link and family: their :meth:`static_correction` is taken off
+            the strains first, so that the modes explain only what they can represent (a static
+            load's strains then give the modes' static solution exactly).
 
         Raises
         ------
@@ -328,8 +556,19 @@ class StrainGauges:
         if strains.shape[-1:] != (A.shape[0],) or strains.ndim > 2:
             raise ValueError(f"{where}: strains must have shape ({A.shape[0]},) or (N, {A.shape[0]}), "
                              f"got {strains.shape}")
+        if loads:
+            strains = strains - self._set_correction(gauges, loads)
         delta = np.linalg.lstsq(A, strains.reshape(-1, A.shape[0]).T, rcond=None)[0].T
         residual = np.sqrt(np.mean((delta @ A.T - strains.reshape(-1, A.shape[0])) ** 2, axis=1))
         shape = strains.shape[:-1]
         return DeflectionEstimate(gauges, modes, columns, delta.reshape(*shape, A.shape[1]),
                                   residual.reshape(shape), float(condition))
+
+    def _set_correction(self, gauges, loads):
+        """The static correction at one gauge set (any set on this robot) of loads on its link and family."""
+        loads = tuple(loads)
+        foreign = [L for L in loads if not isinstance(L, LinkLoads) or (L.link, L.family) != (gauges.link, gauges.family)]
+        if foreign:
+            raise GaugeError(f"estimate: the loads {foreign!r} are not on the gauges' link {gauges.link} and "
+                             f"family {gauges.family!r}")
+        return StrainGauges(self.robot, [gauges]).static_correction(loads)
