@@ -26,7 +26,7 @@ from flexarm.structure import c_prefix
 from .ldlt import ldlt_source
 from .optimise import Routine
 
-INPUT_ARRAYS = ("x", "xd", "xdd", "tau", "p")
+INPUT_ARRAYS = ("x", "xd", "xdd", "tau", "p", "pt")
 ARGUMENT_DECLARATIONS = {name: f"const double *restrict {name}" for name in INPUT_ARRAYS}
 OUTPUT_DECLARATIONS = {"dynamics": "double *restrict I, double *restrict Re",
                        "mass_matrix": "double *restrict I", "potential": "double *restrict V",
@@ -35,6 +35,8 @@ OUTPUT_DECLARATIONS = {"dynamics": "double *restrict I, double *restrict Re",
                        "frame_velocities": "double *restrict frame_velocities",
                        "ee_jacobian": "double *restrict ee_jacobian",
                        "tip_accelerations": "double *restrict tip_accelerations",
+                       "angular_accelerations": "double *restrict angular_accelerations",
+                       "point_kinematics": "double *restrict point_kinematics",
                        "linearise": "double *restrict drdx, double *restrict drdxd"}
 
 
@@ -203,7 +205,10 @@ def layout_comment(meta: dict, linearise: bool = False) -> str:
              f" * ee_jacobian [6*{meta['ndof']}]: end effector's v (rows 0-2) and omega (rows 3-5), base frame, "
              "per coordinate rate, row-major",
              f" * tip_accelerations [{meta['n_links']}*9]: per tip: a (base frame), a - g (base frame), "
-             "a - g (tip frame) [m/s^2]"]
+             "a - g (tip frame) [m/s^2]",
+             f" * angular_accelerations [{meta['n_links']}*3]: per tip frame, base frame: alpha [rad/s^2]",
+             f" * point_kinematics [{meta['n_links']}*24]: per link, of the point of pt: position, v, a, a - g, "
+             "a - g (section frame), omega, omega (section frame), alpha (generator/kinematics.py)"]
     if linearise:
         lines.append(f" * dxdd_dx, dxdd_dxd [{meta['ndof']}*{meta['ndof']}], dxdd_dtau [{meta['ndof']}*"
                      f"{meta['n_links']}]: Jacobians of xdd, row-major")
@@ -295,6 +300,7 @@ def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, fil
     fields = dict(prefix=prefix, header_name=header_name, name=meta["name"], key=meta["key"],
                   version=meta["generator_version"], ndof=meta["ndof"], n_links=meta["n_links"],
                   n_params=len(meta["parameters"]), stack_doubles=stack_doubles(meta, work),
+                  point_parameters=len(routines["point_kinematics"].input_symbols[-1]),
                   layout=layout_comment(meta, linearise is not None),
                   guard=prefix.upper() + "H", part_declarations="\n".join(d for d, _ in all_parts),
                   joint_indices=", ".join(str(i) for i in meta["joint_indices"]),

@@ -83,6 +83,7 @@ class Inputs:
     tau: tuple[sp.Symbol, ...]
     p: tuple[sp.Symbol, ...]
     xdd: tuple[sp.Symbol, ...]   # read by the tip accelerations only (.kinematics)
+    pt: tuple[sp.Symbol, ...] = ()   # a point on each link (.kinematics, Structure.point_offsets)
 
 
 @dataclass(frozen=True)
@@ -580,7 +581,8 @@ def make_inputs(structure: Structure) -> Inputs:
     return Inputs(x=sp.symbols(f"x_0:{n}", **real), xd=sp.symbols(f"xd_0:{n}", **real),
                   tau=sp.symbols(f"tau_0:{structure.n_links}", **real),
                   p=sp.symbols(f"p_0:{len(parameter_table(structure).entries)}", **real),
-                  xdd=sp.symbols(f"xdd_0:{n}", **real))
+                  xdd=sp.symbols(f"xdd_0:{n}", **real),
+                  pt=sp.symbols(f"pt_0:{structure.point_offsets()[-1]}", **real))
 
 
 class _Derivator:

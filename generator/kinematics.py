@@ -14,6 +14,23 @@ expanded). Frame-1 quantities become base-frame ones by the left factor A_1 (doc
                               columns every coordinate (a motor angle's column is zero)
   tip_accelerations  [n*9]    per tip, base frame: a_i, the specific force f_i = a_i - g, and f_i in
                               the tip frame, R_i^T f_i (what an accelerometer there reads)
+  angular_accelerations [n*3] per tip frame, base frame: alpha_i = d omega_i / dt (a gyroscope's rate)
+  point_kinematics   [n*24]   per link i, a point at eta on it (the point array pt, below), base frame:
+                              position, velocity, acceleration a, specific force a - g, a - g in the
+                              section frame, angular velocity omega, omega in the section frame, and
+                              the angular acceleration alpha of the section frame
+
+A point of link i (an accelerometer anywhere): pt holds, per link (Structure.point_offsets), eta, the
+point's offset o from the centreline in the section frame, and per mode f of the link its displacement
+and signed rotation at eta (the mode matrix M_if of eq. 8 with the values at eta instead of at the tip,
+runtime data like the tip values). Its frame is T_i E_i(eta) with E_i(eta) = H(eta) + sum_f delta_f
+M_if(eta), the point T_i E_i(eta) [o; 1]; its acceleration is the second derivative, (T_ddot_v,i +
+sum_s dT_i/dx_s xdd_s) E_i(eta) + 2 T_dot_i E_dot_i(eta) + T_i sum_f M_if(eta) xdd_f, applied to
+[o; 1] (the deformation is linear in delta: a link with geometric stiffening is not covered, its
+shortening u(eta) is missing; flexarm.kinematics refuses such points).
+The angular accelerations are alpha = vee(skew(R_ddot R^T)): the time derivative of omega =
+vee(skew(R_dot R^T)), since R_dot R_dot^T is symmetric, so exactly the rate of the angular velocity
+output even where R is orthonormal only to first order.
 
 The tip frame's rotation block R = R_T (I + [theta]x) is linear in the deflections, as in the
 dynamics, so R^T R = I + O(theta^2). Angular velocities are the skew part of R_dot R^T,
@@ -26,6 +43,8 @@ dT_hat_i/dx_s = dT_i/dx_s E_i, plus T_i M_if for the modes f of link i itself.
 from __future__ import annotations
 
 import sympy as sp
+
+from flexarm.structure import FAMILY_COMPONENTS
 
 
 def _vee_skew(rate: sp.Matrix, rotation: sp.Matrix) -> sp.Matrix:
@@ -83,8 +102,65 @@ def tip_accelerations(d, columns: dict) -> list:
     return out
 
 
+def angular_accelerations(d) -> list:
+    """Per tip frame alpha_i = A_1's rotation times vee(skew(T_hat_ddot_i R_i^T)) (rotation blocks)."""
+    rotation, xdd, out = d.base[:3, :3], d.inputs.xdd, []
+    for i in range(1, d.n + 1):
+        second = d.Thddv[i] + sum((m * xdd[s] for s, m in _tip_partials(d, i).items()), sp.zeros(4, 4))
+        out += list(rotation * _vee_skew(second, d.T_hat[i]))
+    return out
+
+
+def _point_mode_matrix(family: str, displacement, rotation) -> sp.Matrix:
+    """M_if(eta): the mode's displacement at eta in its component's slot of column 3 and its signed
+    rotation at eta in the skew-symmetric slots (as derivation._Link.mode_matrix at the tip)."""
+    row, axis, _ = FAMILY_COMPONENTS[family]
+    m = sp.zeros(4, 4)
+    if row >= 0:
+        m[row, 3] = displacement
+    if axis >= 0:
+        a, b = [(1, 2), (2, 0), (0, 1)][axis]
+        m[b, a] += rotation
+        m[a, b] -= rotation
+    return m
+
+
+def _point_of_link(d, i: int, block) -> list:
+    """The 24 outputs of the point of link i whose parameters are ``block`` (module docstring)."""
+    lk, xdd = d.links[i - 1], d.inputs.xdd
+    rotation = d.base[:3, :3]
+    modes = [_point_mode_matrix(mode.family, block[4 + 2 * f], block[5 + 2 * f])
+             for f, mode in enumerate(lk.link.modes)]
+    shape = sp.eye(4)
+    shape[0, 3] = block[0]
+    shape += sum((a * m for a, m in zip(lk.delta, modes)), sp.zeros(4, 4))
+    shape = d.rec.matrix(f"Ept{i}", shape)
+    shape_rate = d.rec.matrix(f"Eptd{i}", sum((a * m for a, m in zip(lk.delta_dot, modes)), sp.zeros(4, 4)))
+    own = [c.index for c in d.coords if c.link == i and c.mode is not None]
+    frame = d.rec.matrix(f"Pt{i}", d.T[i] * shape)
+    rate = d.rec.matrix(f"Ptd{i}", d.Td[i] * shape + d.T[i] * shape_rate)
+    frame_accel = sum((m * xdd[s] for s, m in sorted(d.dT[i].items())), d.Tddv[i])
+    second = d.rec.matrix(f"Ptdd{i}", frame_accel * shape + 2 * d.Td[i] * shape_rate + d.T[i] * sum(
+        (m * xdd[s] for s, m in zip(own, modes)), sp.zeros(4, 4)))
+    offset = sp.Matrix([block[1], block[2], block[3], 1])
+    acceleration = d.rec.matrix(f"Pta{i}", (second * offset)[:3, 0])
+    specific = acceleration - d.gravity[:3, 0]
+    omega = _vee_skew(rate, frame)
+    section = frame[:3, :3].T
+    return (list((d.base * frame * offset)[:3, 0]) + list(rotation * (rate * offset)[:3, 0])
+            + list(rotation * acceleration) + list(rotation * specific) + list(section * specific)
+            + list(rotation * omega) + list(section * omega) + list(rotation * _vee_skew(second, frame)))
+
+
+def point_kinematics(d) -> list:
+    """The point outputs of every link, from the point array pt (Structure.point_offsets)."""
+    offsets, pt = d.structure.point_offsets(), d.inputs.pt
+    return [e for i in range(1, d.n + 1) for e in _point_of_link(d, i, pt[offsets[i - 1]: offsets[i]])]
+
+
 def frame_outputs(d) -> dict:
-    """The four outputs of the module docstring, after Steps 1-3 of the derivator ``d``."""
+    """The outputs of the module docstring, after Steps 1-3 of the derivator ``d``."""
     columns = _tip_columns(d)
     return {"poses": poses(d), "frame_velocities": frame_velocities(d),
-            "ee_jacobian": ee_jacobian(d, columns), "tip_accelerations": tip_accelerations(d, columns)}
+            "ee_jacobian": ee_jacobian(d, columns), "tip_accelerations": tip_accelerations(d, columns),
+            "angular_accelerations": angular_accelerations(d), "point_kinematics": point_kinematics(d)}

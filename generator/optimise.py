@@ -30,13 +30,15 @@ ROUTINES = {
     "frame_velocities": (("x", "xd", "p"), ("frame_velocities",)),
     "ee_jacobian": (("x", "p"), ("ee_jacobian",)),
     "tip_accelerations": (("x", "xd", "xdd", "p"), ("tip_accelerations",)),
+    "angular_accelerations": (("x", "xd", "xdd", "p"), ("angular_accelerations",)),
+    "point_kinematics": (("x", "xd", "xdd", "p", "pt"), ("point_kinematics",)),
     # the articulated solve's quantities (.chain) with Re, for accel of a long chain
     "chain": (("x", "xd", "tau", "p"), ("S", "Re")),
     # from the Jacobian derivation (.jacobian): d(I xdd - Re)/dx and /dxd, row-major
     "linearise": (("x", "xd", "xdd", "tau", "p"), ("drdx", "drdxd")),
 }
 BASE_ROUTINES = ("dynamics", "mass_matrix", "potential", "tips", "poses", "frame_velocities", "ee_jacobian",
-                 "tip_accelerations")
+                 "tip_accelerations", "angular_accelerations", "point_kinematics")
 
 
 @dataclass(frozen=True)

@@ -88,6 +88,7 @@ int main(void)
     options.min_step = 0.0;
     options.max_steps = 100000;
     options.step_control = ${prefix}SIM_CONTROL_PI;
+    options.outputs = NULL;
     if (${prefix}simulate(P, y0, $n_knots, KNOT_TIMES, KNOT_VALUES, 1, NULL, rtol, atol, &options, samples,
                           &report))
         return 2;

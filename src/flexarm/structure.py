@@ -134,6 +134,15 @@ class Structure:
         """The index in x of the first mode of each link."""
         return tuple(j + 1 + link.elastic for j, link in zip(self.joint_indices(), self.links))
 
+    def point_offsets(self) -> tuple[int, ...]:
+        """Where each link's block starts in the point array ``pt`` of the generated point kinematics
+        (generator/kinematics.py), and its length last: link i's block is eta, the offset (3) and per
+        mode the displacement and the signed rotation at eta (4 + 2 m_i entries)."""
+        offsets = [0]
+        for link in self.links:
+            offsets.append(offsets[-1] + 4 + 2 * len(link.modes))
+        return tuple(offsets)
+
     def differences(self, robot: Robot) -> list[str]:
         """What of ``robot`` does not fit this structure, one readable line per field (named by its
         path in the robot description); empty when the robot has this structure."""
