@@ -32,10 +32,12 @@ import numpy as np
 from .control import Controller, UserLaw, law_failure
 from .integration import (check_options, initial_state, positive_integer, real_array, result,
                           simulation_error)
+from .kinematics import KIND_FLAGS, channels_of_values, output_columns, sample_outputs
 from .parameters import parameter_values
 from .prescribed import SPIN_UP, check_prescription
 from .results import SolverStats
 from .robot import Robot, RobotDescriptionError, require_robot
+from .sensors import StrainGauges
 from .torques import TorqueEvaluationError, TorqueTable
 
 STEP_CONTROLS = {"pi": "SIM_CONTROL_PI", "scipy": "SIM_CONTROL_SCIPY"}
@@ -51,7 +53,7 @@ RK4_STABILITY = 2.8
 
 def simulate_compiled(model, torque, t_final, *, x0=None, xd0=None, method=None, t_eval=None,
                       output_rate=None, rtol=None, atol=None, max_step=None, min_step=None,
-                      max_steps=None, h=None, step_control=None):
+                      max_steps=None, h=None, step_control=None, outputs=None):
     """Integrate the forward dynamics of `model` in C from t = 0 to `t_final`.
 
     The same as ``flexarm.simulate(..., integrator="compiled")``.
@@ -73,11 +75,17 @@ def simulate_compiled(model, torque, t_final, *, x0=None, xd0=None, method=None,
         40 % fewer accelerations than "RK45" at rtol 1e-8 (60 % at 1e-10).
     t_eval, output_rate, rtol, atol, max_step, min_step, max_steps, h, step_control
         As in :func:`flexarm.simulate`.
+    outputs : SampleOutputs or iterable of str, optional
+        What every sample row carries besides the state (:class:`flexarm.kinematics.SampleOutputs`:
+        kinematics kinds, accelerometer points, strain gauges; or just kinds), evaluated in C at
+        each sample and returned as the result's named channels, the same as
+        :func:`flexarm.kinematics.with_kinematics` gives afterwards.
 
     Returns
     -------
     SimulationResult
-        With ``stats``: accepted and rejected steps, accelerations evaluated.
+        With ``stats``: accepted and rejected steps, accelerations evaluated (the outputs' one
+        fresh acceleration per sample is not counted).
 
     Raises
     ------
@@ -89,13 +97,13 @@ def simulate_compiled(model, torque, t_final, *, x0=None, xd0=None, method=None,
     options = check_options("compiled", 2 * model.ndof, t_final, method=method, t_eval=t_eval,
                             output_rate=output_rate, rtol=rtol, atol=atol, max_step=max_step,
                             min_step=min_step, max_steps=max_steps, h=h, step_control=step_control)
-    return run(model, torque, initial_state(model, x0, xd0), options)
+    return run(model, torque, initial_state(model, x0, xd0), options, outputs=outputs)
 
 
 def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=None, xd0s=None,
                    method=None, t_eval=None, output_rate=None, rtol=None, atol=None, max_step=None,
                    min_step=None, max_steps=None, h=None, step_control=None, threads=None,
-                   on_failure="raise", prescribed=None, lanes=None):
+                   on_failure="raise", prescribed=None, lanes=None, outputs=None):
     """Many compiled simulations of one model's code, each with its own parameters, start and torques.
 
     Parameters
@@ -134,6 +142,9 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
         error decides), each run within its tolerance of the scalar one. None (the default): the
         widest this CPU runs natively (4 with AVX2, else 2); 1: each run alone (the scalar code). Prescribed runs
         run alone (None or 1).
+    outputs : SampleOutputs or iterable of str, optional
+        The channels every run's samples carry, as in :func:`simulate_compiled` (the gauges' and
+        points' mode shapes are those of `model`'s robot for every run).
 
     Returns
     -------
@@ -148,25 +159,64 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
                             min_step=min_step, max_steps=max_steps, h=h, step_control=step_control)
     threads = _thread_count(threads, on_failure)
     prescriptions = _prescriptions(model, prescribed, torques)
+    outputs = COutputs.of(model, outputs)
     if any(p is not None for p in prescriptions):
         if lanes not in (None, 1):
             raise ValueError(f"simulate_batch: prescribed runs are integrated one at a time: lanes must be "
                              f"None or 1, got {lanes!r}")
-        return _prescribed_batch(model, parameters, torques, y0, options, prescriptions, threads, on_failure)
+        return _prescribed_batch(model, parameters, torques, y0, options, prescriptions, threads, on_failure,
+                                 outputs)
     return _batch(model, parameters, torques, y0, options, threads, on_failure, named_runs=n > 1,
-                  lanes=_lane_count(model, lanes))
+                  lanes=_lane_count(model, lanes), outputs=outputs)
 
 
-def run(model, torque, y0, options, prescription=None):
+def run(model, torque, y0, options, prescription=None, outputs=None):
     """One compiled run from the state `y0` (2 ndof,) with checked `options`
-    (:func:`flexarm.integration.check_options` for "compiled") and the joints of `prescription`
-    (a :class:`flexarm.prescribed.Prescription`, or None) following their profiles: its
-    SimulationResult."""
+    (:func:`flexarm.integration.check_options` for "compiled"), the joints of `prescription`
+    (a :class:`flexarm.prescribed.Prescription`, or None) following their profiles and the samples
+    carrying `outputs` (as in :func:`simulate_compiled`): its SimulationResult."""
     torques = _torques([torque], 1, model)
+    outputs = COutputs.of(model, outputs)
     if prescription is not None:
-        return _prescribed_run(model, torques[0], y0, options, prescription)
+        return _prescribed_run(model, torques[0], y0, options, prescription, outputs=outputs)
     return _batch(model, model.parameters[None, :], torques, y0[None, :], options, 1, "raise",
-                  named_runs=False)[0]
+                  named_runs=False, outputs=outputs)[0]
+
+
+class COutputs:
+    """The C struct ``<prefix>sample_outputs`` of a SampleOutputs spec, the arrays it points to, and
+    the named channels of the values it adds to the rows."""
+
+    def __init__(self, model, spec):
+        self.model, self.spec = model, spec
+        self.columns = output_columns(model, spec)
+        self.struct = model.ffi.new(f"{model.c_prefix}sample_outputs *")
+        self.struct.kinds = sum(int(model.c_symbol(KIND_FLAGS[k])) for k in spec.kinematics)
+        self.points = np.ascontiguousarray([a.record(model) for a in spec.accelerometers], dtype=float)
+        self.gauges = np.ascontiguousarray(StrainGauges(model, spec.gauges).matrix if spec.gauges else
+                                           np.zeros((0, model.ndof)))
+        self.struct.n_points, self.struct.n_gauges = len(self.points), len(self.gauges)
+        if len(self.points):
+            self.struct.points = model.ffi.from_buffer("double[]", self.points)
+        if len(self.gauges):
+            self.struct.gauges = model.ffi.from_buffer("double[]", self.gauges)
+        self.width = int(model.c_symbol("sample_output_width")(self.struct))
+        assert self.width == len(self.columns), "the C rows' outputs and output_columns disagree"
+
+    @classmethod
+    def of(cls, model, outputs):
+        """The COutputs of `outputs` (see :func:`simulate_compiled`), None for none."""
+        spec = sample_outputs(outputs)
+        return None if spec is None else cls(model, spec)
+
+    def channels(self, rows):
+        """The named channels of written rows (n, SAMPLE_WIDTH + width)."""
+        return channels_of_values(self.model, self.spec, rows[:, rows.shape[1] - self.width:])
+
+
+def _row_width(model, outputs):
+    """Doubles per sample row: SAMPLE_WIDTH and the outputs'."""
+    return int(model.c_symbol("SAMPLE_WIDTH")) + (0 if outputs is None else outputs.width)
 
 
 def _prescriptions(model, prescribed, torques):
@@ -188,7 +238,7 @@ def _prescriptions(model, prescribed, torques):
     return checked
 
 
-def _prescribed_batch(model, parameters, torques, y0, options, prescriptions, threads, on_failure):
+def _prescribed_batch(model, parameters, torques, y0, options, prescriptions, threads, on_failure, outputs=None):
     """The runs of a batch with prescribed joints, each by :func:`_prescribed_run` (a run without any
     by the plain integrator), spread over `threads` threads."""
     named = len(parameters) > 1
@@ -196,27 +246,28 @@ def _prescribed_batch(model, parameters, torques, y0, options, prescriptions, th
     def one(k):
         if prescriptions[k] is None:
             return _batch(model, parameters[k:k + 1], torques[k:k + 1], y0[k:k + 1], options, 1,
-                          on_failure, named_runs=False)[0]
+                          on_failure, named_runs=False, outputs=outputs)[0]
         return _prescribed_run(model, torques[k], y0[k], options, prescriptions[k], parameters[k],
-                               k if named else None, on_failure)
+                               k if named else None, on_failure, outputs)
     if threads == 1 or len(parameters) == 1:
         return [one(k) for k in range(len(parameters))]
     with ThreadPoolExecutor(max_workers=min(threads, len(parameters))) as pool:
         return list(pool.map(one, range(len(parameters))))
 
 
-def _prescribed_run(model, torque, y0, options, prescription, parameters=None, index=None, on_failure="raise"):
+def _prescribed_run(model, torque, y0, options, prescription, parameters=None, index=None, on_failure="raise",
+                    outputs=None):
     """One run of ``<prefix>simulate_prescribed``: the free joints under `torque`, the prescribed ones
     along their built-in profiles; with the model's parameters unless `parameters` are given, and
     `index` naming the run of a batch in its error."""
     ffi, pointer = model.ffi, model.ffi.from_buffer
-    c_options = _COptions(model, options)
+    c_options = _COptions(model, options, outputs)
     offsets, times, values, zoh = _knot_arrays([torque if isinstance(torque, TorqueTable) else None],
                                                model.n_links)
     controls = _CControls(model, [torque])
     control = ffi.NULL if controls.array[0].kind == model.c_symbol("CONTROL_NONE") else controls.array
     joints = CPrescribed(model, prescription)
-    samples = np.zeros((len(options.times), model.c_symbol("SAMPLE_WIDTH")))
+    samples = np.zeros((len(options.times), _row_width(model, outputs)))
     report = ffi.new(f"{model.c_prefix}sim_report *")
     rtol, atol = (_per_component(value, len(y0)) for value in (options.rtol, options.atol))
     parameters = np.ascontiguousarray(model.parameters if parameters is None else parameters, dtype=float)
@@ -226,7 +277,7 @@ def _prescribed_run(model, torque, y0, options, prescription, parameters=None, i
         pointer("double[]", values), int(zoh[0]), control, len(prescription.joints), joints.array,
         pointer("double[]", rtol), pointer("double[]", atol), c_options.struct, pointer("double[]", samples),
         report)
-    return _outcome(model, index, report[0], samples, options, on_failure, prescription.joints)
+    return _outcome(model, index, report[0], samples, options, on_failure, prescription.joints, outputs)
 
 
 class CPrescribed:
@@ -290,22 +341,22 @@ def _lane_count(model, lanes):
     return int(model.c_symbol("lane_width")()) if lanes is None else lanes
 
 
-def _batch(model, parameters, torques, y0, options, threads, on_failure, named_runs, lanes=1):
+def _batch(model, parameters, torques, y0, options, threads, on_failure, named_runs, lanes=1, outputs=None):
     """Run the batch in C, in groups of `lanes` runs; each run's SimulationResult or SimulationError."""
     n = len(parameters)
     order = _group_order(parameters, torques, y0) if lanes > 1 else np.arange(n)
     parameters, y0, torques = parameters[order], y0[order], [torques[k] for k in order]
-    c_options = _COptions(model, options)
+    c_options = _COptions(model, options, outputs)
     knots = _knot_arrays([t if isinstance(t, TorqueTable) else None for t in torques], model.n_links)
     controls = _CControls(model, torques)
-    samples = np.zeros((n, len(options.times), model.c_symbol("SAMPLE_WIDTH")))
+    samples = np.zeros((n, len(options.times), _row_width(model, outputs)))
     reports = model.ffi.new(f"{model.c_prefix}sim_report[]", n)
     rtol, atol = (_per_component(value, y0.shape[1]) for value in (options.rtol, options.atol))
     _run_slices(model, (parameters, y0, *knots, rtol, atol, samples), controls.array, c_options.struct,
                 reports, min(threads, n), lanes)
     position = np.argsort(order)
     return [_outcome(model, s if named_runs else None, reports[position[s]], samples[position[s]], options,
-                     on_failure) for s in range(n)]
+                     on_failure, outputs=outputs) for s in range(n)]
 
 
 def _group_order(parameters, torques, y0):
@@ -325,8 +376,9 @@ def _group_order(parameters, torques, y0):
 class _COptions:
     """The C options struct of a batch (``<prefix>sim_options``) and the sample times it points to."""
 
-    def __init__(self, model, options):
+    def __init__(self, model, options, outputs=None):
         self.times = np.ascontiguousarray(options.times, dtype=float)
+        self.outputs = outputs          # kept alive with the struct that points to it
         struct = model.ffi.new(f"{model.c_prefix}sim_options *")
         struct.method = model.c_symbol(options.method.compiled)
         struct.n_samples = len(self.times)
@@ -337,6 +389,7 @@ class _COptions:
         struct.min_step = options.min_step or 0.0
         struct.max_steps = options.max_steps
         struct.step_control = model.c_symbol(STEP_CONTROLS[options.step_control or "pi"])  # RK4: unused
+        struct.outputs = model.ffi.NULL if outputs is None else outputs.struct
         self.struct = struct
 
 
@@ -407,12 +460,14 @@ def _run_slice(model, start, stop, arrays, controls, c_options, reports, lanes=1
         c_options, ptr(samples, start), reports + start)
 
 
-def _outcome(model, index, report, rows, options, on_failure, prescribed_joints=()):
-    """The SimulationResult of run `index` (None: a run alone), or its SimulationError (raised or
-    returned)."""
+def _outcome(model, index, report, rows, options, on_failure, prescribed_joints=(), outputs=None):
+    """The SimulationResult of run `index` (None: a run alone), with the channels of `outputs`, or its
+    SimulationError (raised or returned)."""
     stats = SolverStats(int(report.n_steps), int(report.n_rejected), int(report.n_evaluations))
-    partial = result(model, options.times[:report.n_written], rows[:report.n_written], stats,
-                     prescribed_joints)
+    written = rows[:report.n_written]
+    partial = result(model, options.times[:report.n_written], written, stats, prescribed_joints)
+    if outputs is not None:
+        partial = partial.with_channels(outputs.channels(written))
     if report.status == model.c_symbol("SIM_OK"):
         return partial
     error = simulation_error(model, report.t, list(report.y), _reason(model, report, options), partial,

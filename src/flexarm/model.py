@@ -444,14 +444,40 @@ class Model:
         Give ``tau`` (the accelerations are then :meth:`accel`'s) or the accelerations ``xdd``
         (from a prescribed motion, a measurement, ...), not both.
         """
-        x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
-        if (tau is None) == (xdd is None):
-            raise ValueError("tip_accelerations needs either tau or xdd (exactly one of them)")
-        xdd = self.accel(x, xd, tau) if xdd is None else _as_vector(xdd, self.ndof, "xdd")
+        x, xd, xdd = self._motion(x, xd, tau, xdd, "tip_accelerations")
         out = np.empty((self.n_links, 3, 3))
         self.c_symbol("tip_accelerations")(self._ptr(x), self._ptr(xd), self._ptr(xdd), self._p_ptr,
                                            self._ptr(out))
         return out
+
+    def angular_accelerations(self, x, xd, tau=None, *, xdd=None) -> np.ndarray:
+        """Base-frame angular acceleration of each tip frame, the rate of :meth:`frame_velocities`'
+        omega, shape (n_links, 3) [rad/s^2]; ``tau`` or ``xdd`` as in :meth:`tip_accelerations`."""
+        x, xd, xdd = self._motion(x, xd, tau, xdd, "angular_accelerations")
+        out = np.empty((self.n_links, 3))
+        self.c_symbol("angular_accelerations")(self._ptr(x), self._ptr(xd), self._ptr(xdd), self._p_ptr,
+                                               self._ptr(out))
+        return out
+
+    def point_outputs(self, x, xd, record, tau=None, *, xdd=None) -> np.ndarray:
+        """The kinematics of a point of a link, shape (8, 3): position [m], velocity [m/s],
+        acceleration, specific force a - g (base frame), a - g in the sensor's axes [m/s^2], angular
+        velocity (base frame), in the sensor's axes [rad/s], angular acceleration [rad/s^2].
+        ``record``: :meth:`flexarm.kinematics.Accelerometer.record` of this model; ``tau`` or ``xdd``
+        as in :meth:`tip_accelerations`."""
+        x, xd, xdd = self._motion(x, xd, tau, xdd, "point_outputs")
+        record = _as_vector(record, self.c_symbol("POINT_RECORD"), "record")
+        out = np.empty((8, 3))
+        self.c_symbol("point_outputs")(self._ptr(x), self._ptr(xd), self._ptr(xdd), self._p_ptr,
+                                       self._ptr(record), self._ptr(out))
+        return out
+
+    def _motion(self, x, xd, tau, xdd, where):
+        """Checked x, xd and the accelerations: xdd given, or accel's under tau (exactly one)."""
+        x, xd = _as_vector(x, self.ndof, "x"), _as_vector(xd, self.ndof, "xd")
+        if (tau is None) == (xdd is None):
+            raise ValueError(f"{where} needs either tau or xdd (exactly one of them)")
+        return x, xd, self.accel(x, xd, tau) if xdd is None else _as_vector(xdd, self.ndof, "xdd")
 
     def __repr__(self) -> str:
         return (f"<flexarm.Model {self.robot.name!r}: {self.n_links} links, ndof {self.ndof} "

@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from . import compiled_integrator
+from .kinematics import sample_outputs, with_kinematics
 from .control import Controller
 from .prescribed import ProfileError, check_prescription, constrained_accel, torque_free, warn_spin_rate
 from .integration import SimulationError  # noqa: F401  (re-exported: flexarm.simulate.SimulationError)
@@ -41,7 +42,7 @@ class _Failure(Exception):
 
 def simulate(model, torque, t_final, *, x0=None, xd0=None, method=None, integrator="scipy", t_eval=None,
              output_rate=None, rtol=None, atol=None, max_step=None, min_step=None, max_steps=None, h=None,
-             step_control=None, jacobian=None, prescribed=None):
+             step_control=None, jacobian=None, prescribed=None, outputs=None):
     """Integrate the forward dynamics of `model` driven by `torque` from t = 0 to `t_final`.
 
     Both integrators take the same method names and options (:mod:`flexarm.integration`); an option
@@ -97,6 +98,10 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method=None, integrat
         (``flexarm.prescribed.spin_up``, ``quintic_move``, ``profile_table``) only. `torque` must
         give a prescribed joint 0; the result's tau column of that joint is the torque its motion
         needs, and ``result.prescribed_joints`` names the joints.
+    outputs : flexarm.kinematics.SampleOutputs or iterable of str, optional
+        Named channels the result carries (kinematics kinds, accelerometer points, strain gauges):
+        the compiled integrator evaluates them in C at every sample, the scipy one afterwards
+        (:func:`flexarm.kinematics.with_kinematics`); the same values either way.
 
     Returns
     -------
@@ -125,8 +130,11 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method=None, integrat
     y0 = initial_state(model, x0, xd0)
     prescription = check_prescription(model, prescribed, torque, options.integrator)
     if options.integrator == "compiled":
-        return _warned(model, compiled_integrator.run, model, torque, y0, options, prescription)
-    return _warned(model, _simulate_scipy, model, torque, y0, options, prescription)
+        return _warned(model, compiled_integrator.run, model, torque, y0, options, prescription,
+                       sample_outputs(outputs))
+    spec = sample_outputs(outputs)
+    outcome = _warned(model, _simulate_scipy, model, torque, y0, options, prescription)
+    return outcome if spec is None else with_kinematics(outcome, model, spec)
 
 
 def _warned(model, run, *args):
