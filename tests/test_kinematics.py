@@ -9,6 +9,13 @@ references it did not produce.
 3. A simulated trajectory: the tip accelerations equal the second derivative of the tip positions
    sampled from the integrator's dense output (sixth-order differences, 1e-6).
 4. Accelerometers: at rest the specific force is -g; the named channels of a result survive CSV and NPZ.
+5. Points anywhere on a link (Accelerometer) and the tip frames' angular accelerations: along the
+   simulated trajectory the point's velocity and acceleration equal the derivatives of its sampled
+   position, the angular accelerations those of the sampled angular velocities (1e-6); in the rigid
+   limit Pinocchio's frames at those points (1e-10); at the tip the point is the tip frame.
+6. The compiled integrator's outputs (sample rows carrying kinematics, points and gauges, one run, a
+   batch in SIMD lanes, prescribed joints) equal those computed afterwards by with_kinematics and
+   StrainGauges to rounding, and sim-arm writes them without post-processing.
 """
 from __future__ import annotations
 
@@ -22,7 +29,10 @@ import flexarm
 from conftest import BUILD_DIR
 from flexarm import sim_cli
 from flexarm.arms import default_arm
-from flexarm.kinematics import with_kinematics
+from flexarm.compiled_integrator import simulate_batch
+from flexarm.kinematics import Accelerometer, SampleOutputs, with_kinematics
+from flexarm.prescribed import spin_up
+from flexarm.sensors import GaugeSet, StrainGauges
 from reference import random_state, relative_error
 from reference.rigid_pinocchio import add_tip_frames, pinocchio_model
 from test_elastic_joints import elastic
@@ -203,7 +213,7 @@ def test_kinematic_channels_survive_csv_and_npz(trajectory, tmp_path):
     model, result = trajectory
     result = with_kinematics(result.every(50), model)
     names = [name for name, _, _ in result.channels]
-    assert len(names) == model.n_links * (12 + 6 + 9) and "frame2_R01" in names and "tip1_fz_local" in names
+    assert len(names) == model.n_links * (12 + 6 + 9 + 3) and "frame2_R01" in names and "tip1_fz_local" in names
     result.save_csv(tmp_path / "run.csv")
     result.save_npz(tmp_path / "run.npz")
     header = (tmp_path / "run.csv").read_text().splitlines()[1].split(",")
@@ -234,4 +244,206 @@ def test_sim_arm_writes_the_kinematic_columns(tmp_path, capsys):
     assert "tip1_ax" in flexarm.SimulationResult.load_npz(tmp_path / "result.npz").channels[12]
     with pytest.raises(SystemExit):
         sim_cli.main(["run", "--kinematics", "pose,jerk"])
-    assert "--kinematics: unknown outputs jerk; choose from pose, velocity, acceleration" in capsys.readouterr().err
+    assert ("--kinematics: unknown outputs jerk; choose from pose, velocity, acceleration, angular-acceleration"
+            in capsys.readouterr().err)
+
+
+# --- points anywhere on a link, angular accelerations, compiled outputs ----------------------------
+
+TILTED = ((0.0, -0.6, 0.8), (0.6, 0.64, 0.48), (-0.8, 0.48, 0.36))
+"""Sensor axes (columns) turned against the section frame: an orthonormal matrix."""
+
+POINTS = (Accelerometer(1, 0.3, (0.0, 0.01, -0.02), axes=TILTED), Accelerometer(2, 0.17, (0.003, 0.0, 0.01)),
+          Accelerometer(1, 0.0, name="root"))
+"""Mid-link points off the centreline (link 1 has every family: its torsion turns the offset, its axial
+mode moves the point along), one with turned sensor axes, and the clamped end."""
+
+
+def central_first(values, h):
+    """Sixth-order central first differences of samples at step h (the rows 3 .. N-4)."""
+    weights = np.array([-1, 9, -45, 0, 45, -9, 1]) / (60 * h)
+    k = np.arange(3, len(values) - 3)
+    return sum(w * values[k + shift] for w, shift in zip(weights, range(-3, 4)))
+
+
+def central_second(values, h):
+    weights = np.array([2, -27, 270, -490, 270, -27, 2]) / (180 * h ** 2)
+    k = np.arange(3, len(values) - 3)
+    return sum(w * values[k + shift] for w, shift in zip(weights, range(-3, 4)))
+
+
+def stacked(result, prefix, suffix=""):
+    return np.stack([result.channel(f"{prefix}{a}{suffix}") for a in "xyz"], axis=1)
+
+
+def assert_derivative(computed, expected, tolerance=1e-6):
+    assert np.abs(computed - expected).max() <= tolerance * np.abs(computed).max()
+
+
+def test_point_and_angular_accelerations_are_the_derivatives_along_the_trajectory(trajectory):
+    """Sixth-order differences of the dense output's samples at 1e-4 s: each point's velocity and
+    acceleration from its position, its angular acceleration and the tip frames' from the angular
+    velocities, 1e-6 of the largest value."""
+    model, result = trajectory
+    computed = with_kinematics(result, model, SampleOutputs(("velocity", "angular_acceleration"), POINTS[:2]))
+    inner = slice(3, len(result.t) - 3)
+    for name in ("acc1", "acc2"):
+        position = stacked(computed, f"{name}_")
+        assert_derivative(stacked(computed, f"{name}_v")[inner], central_first(position, SAMPLE_STEP))
+        assert_derivative(stacked(computed, f"{name}_a")[inner], central_second(position, SAMPLE_STEP))
+        assert_derivative(stacked(computed, f"{name}_alpha")[inner],
+                          central_first(stacked(computed, f"{name}_w"), SAMPLE_STEP))
+    for i in range(1, model.n_links + 1):
+        assert_derivative(stacked(computed, f"frame{i}_alpha")[inner],
+                          central_first(stacked(computed, f"frame{i}_w"), SAMPLE_STEP))
+
+
+def test_a_point_at_the_tip_is_the_tip_frame(flexible_2link, built_model, rng):
+    """eta = l without offset: the mode values at eta are the tip values of the dynamics (1e-13)."""
+    model = built_model(flexible_2link)
+    x, xd = random_state(flexible_2link, rng, deflection=0.025)
+    xdd = rng.uniform(-5, 5, model.ndof)
+    tips, rates = model.tip_accelerations(x, xd, xdd=xdd), model.frame_velocities(x, xd)
+    alphas, poses = model.angular_accelerations(x, xd, xdd=xdd), model.frame_poses(x)
+    for i, link in enumerate(flexible_2link.links):
+        out = model.point_outputs(x, xd, Accelerometer(i + 1, link.length).record(model), xdd=xdd)
+        for value, reference in ((out[0], poses[i, :3, 3]), (out[1], rates[i, 0]), (out[2], tips[i, 0]),
+                                 (out[3], tips[i, 1]), (out[4], tips[i, 2]), (out[5], rates[i, 1]),
+                                 (out[6], poses[i, :3, :3].T @ rates[i, 1]), (out[7], alphas[i])):
+            assert relative_error(value, reference) <= 1e-13
+
+
+def test_points_in_the_rigid_limit_equal_pinocchio(rigid_robot, built_model, rng):
+    """A Pinocchio frame at each point (eta + offset in the link's joint frame): its placement,
+    velocity, classical acceleration and angular acceleration (LOCAL_WORLD_ALIGNED), the readings in
+    the sensor's axes, and the tip frames' angular accelerations, 1e-10."""
+    model = built_model(rigid_robot)
+    reference = pinocchio_model(rigid_robot)
+    tips = add_tip_frames(reference, rigid_robot)
+    points = [Accelerometer(i + 1, 0.6 * link.length, (0.01, -0.02, 0.03), axes=TILTED)
+              for i, link in enumerate(rigid_robot.links)]
+    frames = [reference.addFrame(pin.Frame(f"point{i + 1}", i + 1, 0, pin.SE3(np.eye(3), np.array(
+        [p.eta + p.offset[0], p.offset[1], p.offset[2]])), pin.FrameType.OP_FRAME)) for i, p in enumerate(points)]
+    data = reference.createData()
+    world, gravity = pin.LOCAL_WORLD_ALIGNED, np.asarray(rigid_robot.gravity)
+    for _ in range(STATES):
+        q, qd, qdd = (rng.uniform(-np.pi, np.pi, model.ndof), rng.uniform(-2, 2, model.ndof),
+                      rng.uniform(-5, 5, model.ndof))
+        pin.forwardKinematics(reference, data, q, qd, qdd)
+        pin.updateFramePlacements(reference, data)
+        alphas = model.angular_accelerations(q, qd, xdd=qdd)
+        for i, frame in enumerate(tips):
+            expected = pin.getFrameAcceleration(reference, data, frame, world).angular
+            assert relative_error(alphas[i], expected) <= 1e-10
+        for point, frame in zip(points, frames):
+            out = model.point_outputs(q, qd, point.record(model), xdd=qdd)
+            velocity = pin.getFrameVelocity(reference, data, frame, world)
+            acceleration = pin.getFrameClassicalAcceleration(reference, data, frame, world).linear
+            sensor = data.oMf[frame].rotation @ np.asarray(TILTED)
+            for value, expected in ((out[0], data.oMf[frame].translation), (out[1], velocity.linear),
+                                    (out[2], acceleration), (out[3], acceleration - gravity),
+                                    (out[4], sensor.T @ (acceleration - gravity)), (out[5], velocity.angular),
+                                    (out[6], sensor.T @ velocity.angular),
+                                    (out[7], pin.getFrameAcceleration(reference, data, frame, world).angular)):
+                assert relative_error(value, expected) <= 1e-10
+
+
+GAUGES = (GaugeSet(1, "y", (0.1, 0.3), fibre=0.004, gauge_factor=2.1, arms=2), GaugeSet(1, "torsion", (0.2,), fibre=0.01),
+          GaugeSet(1, "axial", (0.25,)), GaugeSet(2, "z", (0.05, 0.2), fibre=-0.003))
+SPEC = SampleOutputs(("pose", "velocity", "acceleration", "angular_acceleration"), POINTS, GAUGES)
+
+
+def assert_same_channels(compiled, reference, tolerance=1e-14):
+    """The same names and units in the same order, the values to rounding (relative to each
+    channel's largest value)."""
+    assert [(n, u) for n, u, _ in compiled.channels] == [(n, u) for n, u, _ in reference.channels]
+    for (name, _, value), (_, _, expected) in zip(compiled.channels, reference.channels):
+        scale = np.abs(expected).max()
+        assert np.abs(value - expected).max() <= tolerance * scale, name
+
+
+@pytest.fixture(scope="module")
+def compiled_case(request):
+    """(model, table) of the flexible two-link sample under a bang-bang table."""
+    model = request.getfixturevalue("built_model")(request.getfixturevalue("flexible_2link"))
+    return model, flexarm.bang_bang((0.3, -0.2), ((0.02, 0.04), (0.02, 0.04)))
+
+
+def test_compiled_outputs_equal_the_post_processed_ones(compiled_case):
+    """Every kind, three points and four gauge sets (one with bridges), DOP853 at 2 kHz: the same
+    state rows as a run without outputs, and channels equal to with_kinematics' (StrainGauges' for
+    the gauges) of that run, 1e-14."""
+    model, table = compiled_case
+    run = flexarm.simulate(model, table, 0.05, integrator="compiled", output_rate=2000, outputs=SPEC)
+    plain = flexarm.simulate(model, table, 0.05, integrator="compiled", output_rate=2000)
+    assert np.array_equal(run.x, plain.x) and np.array_equal(run.tau, plain.tau)
+    assert run.stats == plain.stats
+    assert_same_channels(run, with_kinematics(plain, model, SPEC))
+    gauges = StrainGauges(model, GAUGES).channels(plain)
+    assert all(np.abs(run.channel(name) - values).max() <= 1e-14 * np.abs(values).max()
+               for name, (_, values) in gauges.items())
+    assert "eps1y_2_bridge" in gauges and len(run.channels) == 2 * 30 + 3 * 24 + 6 + 2
+
+
+def test_compiled_outputs_of_a_batch_and_a_prescribed_run(compiled_case, flexible_2link):
+    """Batches in SIMD lanes (RK45): three robots (other tip masses) with kinematics kinds, three
+    tables with points and gauges; a run whose joint 1 spins up (its accelerations those of the
+    prescribed solve): each equals its post-processed result."""
+    model, table = compiled_case
+    kinds = SampleOutputs(("acceleration", "angular_acceleration"))
+    robots = [replace(flexible_2link, links=(flexible_2link.links[0], replace(flexible_2link.links[1], tip_mass=m)))
+              for m in (0.1, 0.12, 0.08)]
+    runs = simulate_batch(model, robots, table, 0.03, method="RK45", output_rate=1000, outputs=kinds)
+    plain = simulate_batch(model, robots, table, 0.03, method="RK45", output_rate=1000)
+    for robot, run, reference in zip(robots, runs, plain):
+        assert_same_channels(run, with_kinematics(reference, model.with_parameters(robot), kinds))
+    spec = SampleOutputs(("velocity",), POINTS[:1], GAUGES[:1])
+    tables = [flexarm.bang_bang((peak, -0.2), ((0.01, 0.02), (0.01, 0.02))) for peak in (0.1, 0.2, 0.3)]
+    runs = simulate_batch(model, [model.parameters] * 3, tables, 0.03, method="RK45", output_rate=1000,
+                          outputs=spec)
+    plain = simulate_batch(model, [model.parameters] * 3, tables, 0.03, method="RK45", output_rate=1000)
+    for run, reference in zip(runs, plain):
+        assert_same_channels(run, with_kinematics(reference, model, spec))
+    with pytest.raises(ValueError, match="mode shapes of the model's robot"):
+        simulate_batch(model, robots, table, 0.03, outputs=spec)
+    prescribed = {1: spin_up(3.0, 0.02)}
+    zero = flexarm.constant_torque((0.0, 0.1))
+    run = flexarm.simulate(model, zero, 0.03, integrator="compiled", output_rate=1000, prescribed=prescribed,
+                           outputs=SPEC)
+    reference = flexarm.simulate(model, zero, 0.03, integrator="compiled", output_rate=1000, prescribed=prescribed)
+    assert_same_channels(run, with_kinematics(reference, model, SPEC), 1e-12)
+
+
+def test_bad_points_and_outputs_are_named(compiled_case, built_model, flexible_2link):
+    model, table = compiled_case
+    with pytest.raises(ValueError, match=r"eta: outside the link, 0 <= eta <= 0.4 m"):
+        Accelerometer(2, 0.5).record(model)
+    with pytest.raises(ValueError, match="the model has 2 links"):
+        Accelerometer(3, 0.1).record(model)
+    with pytest.raises(ValueError, match="axes: must be an orthonormal"):
+        Accelerometer(1, 0.1, axes=np.eye(3) * 2)
+    with pytest.raises(ValueError, match="offset: must be 3 numbers"):
+        Accelerometer(1, 0.1, offset=(0.0, 1.0))
+    with pytest.raises(ValueError, match=r"channels \['tip1_ax'"):
+        flexarm.simulate(model, table, 0.01, integrator="compiled",
+                         outputs=SampleOutputs(("acceleration",), (Accelerometer(1, 0.1, name="tip1"),)))
+    stiffened = built_model(replace(flexible_2link, geometric_stiffening=True, name="ref_flexible_2link_stiffened"))
+    with pytest.raises(ValueError, match="link 1 has geometric stiffening"):
+        Accelerometer(1, 0.1).record(stiffened)
+
+
+def test_sim_arm_compiled_run_writes_points_and_gauges(tmp_path):
+    """--integrator compiled with --kinematics, --accelerometer and --gauges: the columns in the files,
+    equal to the scipy run's post-processed ones to the integrators' difference."""
+    common = ["run", "--links", "1", "--modes", "2", "--peaks", "0.1", "--switch", "0.01,0.02", "--t-final", "0.03",
+              "--kinematics", "angular-acceleration", "--accelerometer", "1,0.25,0.001,0", "--gauges",
+              "1,y,0.002,0.1;0.2", "--rtol", "1e-10", "--build-dir", str(BUILD_DIR)]
+    loaded = []
+    for integrator in ("compiled", "scipy"):
+        assert sim_cli.main(common + ["--integrator", integrator, "--out", str(tmp_path / integrator)]) == 0
+        loaded.append(flexarm.SimulationResult.load_npz(tmp_path / integrator / "result.npz"))
+    header = (tmp_path / "compiled" / "result.csv").read_text().splitlines()[1].split(",")
+    assert "acc1_fy_local [m/s^2]" in header and "eps1y_2 [m/m]" in header and "frame1_alphaz [rad/s^2]" in header
+    compiled, scipy = loaded
+    for (name, unit, value), (_, _, expected) in zip(compiled.channels, scipy.channels):
+        assert np.abs(value - expected).max() <= 1e-5 * np.abs(expected).max(), name

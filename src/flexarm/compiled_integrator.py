@@ -160,6 +160,11 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
     threads = _thread_count(threads, on_failure)
     prescriptions = _prescriptions(model, prescribed, torques)
     outputs = COutputs.of(model, outputs)
+    if outputs is not None and (outputs.spec.accelerometers or outputs.spec.gauges) \
+            and not (parameters == model.parameters).all():
+        raise ValueError("outputs: accelerometer points and strain gauges take the mode shapes of the model's "
+                         "robot, and these runs have other parameters; carry kinematics kinds only, or add "
+                         "them to each run afterwards with with_kinematics(result, model.with_parameters(robot))")
     if any(p is not None for p in prescriptions):
         if lanes not in (None, 1):
             raise ValueError(f"simulate_batch: prescribed runs are integrated one at a time: lanes must be "

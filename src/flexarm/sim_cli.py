@@ -35,7 +35,8 @@ from .compile import CompilerError
 from .plots import MatplotlibMissing, require_matplotlib, save_figures
 from .robot import ROTARY_INERTIA, load_robot
 from .integration import METHODS, SimulationError
-from .kinematics import KINEMATIC_OUTPUTS, with_kinematics
+from .kinematics import KINEMATIC_OUTPUTS, Accelerometer, SampleOutputs, with_kinematics
+from .sensors import GaugeSet
 from .simulate import simulate
 from .prescribed import quintic_move, spin_up
 from .torques import INTERPOLATIONS, TorqueTable, bang_bang, constant_torque
@@ -131,8 +132,17 @@ def _parser():
                         help="factor on the deflections in the animation (default: automatic, stated)")
     parser.add_argument("--kinematics", metavar="OUTPUTS",
                         help="run, move, paper: comma-separated extra columns of result.csv and result.npz "
-                             "among pose, velocity, acceleration (every tip frame's pose and velocity, the "
-                             "tip accelerometers; README 'Kinematics and accelerometers')")
+                             "among pose, velocity, acceleration, angular-acceleration (every tip frame's "
+                             "pose and velocity, the tip accelerometers, the tip frames' angular "
+                             "accelerations; README 'Kinematics and accelerometers')")
+    parser.add_argument("--accelerometer", action="append", metavar="LINK,ETA[,Y,Z]",
+                        help="run, move, paper: an accelerometer (and gyroscope) on link LINK at ETA [m] "
+                             "along it, optionally offset by Y, Z [m] in the section: columns acc<k>_...; "
+                             "repeat for more")
+    parser.add_argument("--gauges", action="append", metavar="LINK,FAMILY,FIBRE,ETA[;ETA...]",
+                        help="run, move, paper: strain gauges on link LINK reading family y, z, torsion "
+                             "or axial at fibre distance FIBRE [m] (- for axial) at the ETAs [m]: "
+                             "columns eps<link><family>_<k>; repeat for more sets")
     parser.add_argument("--out", type=Path, help="output directory (default out/sim, or out/paper)")
     parser.add_argument("--build-dir", type=Path, default=Path("build"),
                         help="where models are built and cached (default ./build)")
@@ -179,10 +189,12 @@ def _conflicts(args, paper):
         return ("modes: the linear analysis takes the joint angles (--from) and no torque, move or "
                 "animation options")
     if args.command == "modes":
-        return "modes: --kinematics applies to run, move and paper" if args.kinematics is not None else None
+        given = args.kinematics is not None or args.accelerometer or args.gauges
+        return "modes: --kinematics, --accelerometer and --gauges apply to run, move and paper" if given else None
     unknown = [name for name in _kinematic_outputs(args) if name not in KINEMATIC_OUTPUTS]
     if unknown:
-        return f"--kinematics: unknown outputs {', '.join(unknown)}; choose from {', '.join(KINEMATIC_OUTPUTS)}"
+        choices = ", ".join(k.replace("_", "-") for k in KINEMATIC_OUTPUTS)
+        return f"--kinematics: unknown outputs {', '.join(unknown)}; choose from {choices}"
     if not move and any(getattr(args, name) is not None for name in _MOVE_OPTIONS):
         return ("--to, --from, --duration, --kp, --kd, --feedforward, --pd-on, --tau-max and --band "
                 "apply only to 'sim-arm move'")
@@ -293,7 +305,7 @@ def _run(args, figures):
     rate, step = _rates(args, figures)
     dense = simulate(model, torque, 1.2 if args.t_final is None else args.t_final,
                      method=args.method, rtol=args.rtol, h=args.h, integrator=args.integrator,
-                     output_rate=rate * step, prescribed=prescribed or None)
+                     output_rate=rate * step, prescribed=prescribed or None, outputs=_compiled_outputs(args))
     result = dense.every(step)
     written = _write(result, args.out or Path("out/sim"), figures, args, model, dense)
     print(_statistics_table(experiment.statistics(result)))
@@ -309,7 +321,7 @@ def _move(args, figures):
     rate, step = _rates(args, figures)
     dense = simulate(model, controller, duration + 2.0 if args.t_final is None else args.t_final,
                      method=args.method, rtol=args.rtol, h=args.h, integrator=args.integrator,
-                     output_rate=rate * step)
+                     output_rate=rate * step, outputs=_compiled_outputs(args))
     result = dense.every(step)
     written = _write(result, args.out or Path("out/move"), figures, args, model, dense)
     band = np.radians(0.05 if args.band is None else args.band)
@@ -396,15 +408,57 @@ def _rates(args, figures):
 
 
 def _kinematic_outputs(args) -> list[str]:
-    """The names of --kinematics (none when it is not given)."""
-    return [] if args.kinematics is None else [name.strip() for name in args.kinematics.split(",")]
+    """The names of --kinematics (none when it is not given), with "_" for the "-" of the option."""
+    return [] if args.kinematics is None else [name.strip().replace("-", "_") for name in args.kinematics.split(",")]
+
+
+def _output_spec(args):
+    """The SampleOutputs of --kinematics, --accelerometer and --gauges; None when none is given."""
+    if args.kinematics is None and not args.accelerometer and not args.gauges:
+        return None
+    return SampleOutputs(kinematics=_kinematic_outputs(args),
+                         accelerometers=[_accelerometer(text) for text in args.accelerometer or ()],
+                         gauges=[_gauge_set(text) for text in args.gauges or ()])
+
+
+def _compiled_outputs(args):
+    """The outputs the compiled integrator writes with each sample (the scipy runs get theirs in
+    :func:`_write`, at the written samples only)."""
+    return _output_spec(args) if args.integrator == "compiled" else None
+
+
+def _accelerometer(text):
+    """An Accelerometer of ``LINK,ETA[,Y,Z]``."""
+    fields = [f.strip() for f in text.split(",")]
+    if len(fields) not in (2, 4):
+        raise ValueError(f"--accelerometer {text!r}: expected LINK,ETA or LINK,ETA,Y,Z")
+    try:
+        link, numbers = int(fields[0]), [float(f) for f in fields[1:]]
+    except ValueError:
+        raise ValueError(f"--accelerometer {text!r}: LINK must be an integer, ETA, Y, Z numbers [m]") from None
+    return Accelerometer(link, numbers[0], (0.0, *numbers[1:]) if len(numbers) == 3 else (0.0, 0.0, 0.0))
+
+
+def _gauge_set(text):
+    """A GaugeSet of ``LINK,FAMILY,FIBRE,ETA[;ETA...]`` (FIBRE ``-`` for axial gauges)."""
+    fields = [f.strip() for f in text.split(",")]
+    if len(fields) != 4:
+        raise ValueError(f"--gauges {text!r}: expected LINK,FAMILY,FIBRE,ETA[;ETA...]")
+    try:
+        link, fibre = int(fields[0]), None if fields[2] == "-" else float(fields[2])
+        positions = tuple(float(eta) for eta in fields[3].split(";"))
+    except ValueError:
+        raise ValueError(f"--gauges {text!r}: LINK must be an integer, FIBRE (or -) and the ETAs "
+                         "numbers [m]") from None
+    return GaugeSet(link, fields[1], positions, fibre=fibre)
 
 
 def _write(result, directory, figures, args, model, dense, notes=None):
     """Save `result` as NPZ and CSV, and if `figures` the figures of `dense` (its samples `result`
     marked) in the formats of --format, and the animation if asked for, into `directory`; the paths."""
-    if args.kinematics is not None:
-        result = with_kinematics(result, model, _kinematic_outputs(args))
+    spec = _output_spec(args)
+    if spec is not None and not result.channels:     # the compiled integrator's carry them already
+        result = with_kinematics(result, model, spec)
     directory.mkdir(parents=True, exist_ok=True)
     result.save_npz(directory / "result.npz")
     result.save_csv(directory / "result.csv")
