@@ -74,12 +74,12 @@ def test_parts_keep_every_statement_and_route_crossing_temporaries_through_w():
 
 def test_planar_arm_has_no_out_of_plane_terms():
     """Structural zeros vanish symbolically: a planar y-mode arm's dynamics never reads g_z (only the
-    accelerometers' specific force a - g does) or sin/cos of a twist."""
+    accelerometers' specific force a - g does, at the tips and at points) or sin/cos of a twist."""
     structure = small_structure()
     names = parameter_names(structure)
     derivation = derive(structure)
     gz = derivation.inputs.p[names.index("gz")]
-    for routine in (r for r in make_routines(derivation).values() if r.name != "tip_accelerations"):
+    for routine in (r for r in make_routines(derivation).values() if r.name not in ("tip_accelerations", "point_kinematics")):
         used = set().union(*(e.free_symbols for _, e in routine.statements),
                            *(e.free_symbols for _, _, e in routine.outputs))
         assert gz not in used, routine.name
