@@ -423,8 +423,9 @@ def _output_spec(args):
 
 def _compiled_outputs(args):
     """The outputs the compiled integrator writes with each sample (the scipy runs get theirs in
-    :func:`_write`, at the written samples only)."""
-    return _output_spec(args) if args.integrator == "compiled" else None
+    :func:`_write`, at the written samples only); the options are checked either way, before the run."""
+    spec = _output_spec(args)
+    return spec if args.integrator == "compiled" else None
 
 
 def _accelerometer(text):
