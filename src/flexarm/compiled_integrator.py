@@ -194,12 +194,13 @@ class COutputs:
 
     def __init__(self, model, spec):
         self.model, self.spec = model, spec
-        self.columns = output_columns(model, spec)
+        self.strain_gauges = StrainGauges(model, spec.gauges) if spec.gauges else None
+        self.columns = output_columns(model, spec, self.strain_gauges)
         self.struct = model.ffi.new(f"{model.c_prefix}sample_outputs *")
         self.struct.kinds = sum(int(model.c_symbol(KIND_FLAGS[k])) for k in spec.kinematics)
         self.points = np.ascontiguousarray([a.record(model) for a in spec.accelerometers], dtype=float)
-        self.gauges = np.ascontiguousarray(StrainGauges(model, spec.gauges).matrix if spec.gauges else
-                                           np.zeros((0, model.ndof)))
+        self.gauges = np.ascontiguousarray(np.zeros((0, model.ndof)) if self.strain_gauges is None
+                                           else self.strain_gauges.matrix)
         self.struct.n_points, self.struct.n_gauges = len(self.points), len(self.gauges)
         if len(self.points):
             self.struct.points = model.ffi.from_buffer("double[]", self.points)
@@ -216,7 +217,7 @@ class COutputs:
 
     def channels(self, rows):
         """The named channels of written rows (n, SAMPLE_WIDTH + width)."""
-        return channels_of_values(self.model, self.spec, rows[:, rows.shape[1] - self.width:])
+        return channels_of_values(self.model, self.spec, rows[:, rows.shape[1] - self.width:], self.strain_gauges)
 
 
 def _row_width(model, outputs):

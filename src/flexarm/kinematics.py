@@ -179,9 +179,10 @@ def sample_outputs(outputs) -> SampleOutputs | None:
     return SampleOutputs(kinematics=outputs)
 
 
-def output_columns(model, spec: SampleOutputs) -> list:
+def output_columns(model, spec: SampleOutputs, gauges=None) -> list:
     """(name, unit) of every value the compiled integrator appends to a sample row, in its order
-    (model.h, ``sample_outputs``): the kinds' columns per link, the points', the gauges' strains."""
+    (model.h, ``sample_outputs``): the kinds' columns per link, the points', the gauges' strains
+    (``gauges``: the spec's StrainGauges when already made)."""
     columns, n = [], model.n_links
     for kind in spec.kinematics:
         for i in range(1, n + 1):
@@ -189,7 +190,7 @@ def output_columns(model, spec: SampleOutputs) -> list:
     for name in spec.point_names():
         columns += [(f"{name}_{suffix.format(a)}", unit) for suffix, unit in POINT_QUANTITIES for a in AXES]
     if spec.gauges:
-        gauges = StrainGauges(model, spec.gauges)
+        gauges = gauges or StrainGauges(model, spec.gauges)
         columns += list(zip(gauges.names, gauges.units))
     names = [name for name, _ in columns]
     twice = sorted({name for name in names if names.count(name) > 1})
@@ -209,13 +210,13 @@ _KIND_COLUMNS = {
 }
 
 
-def channels_of_values(model, spec: SampleOutputs, values) -> dict:
+def channels_of_values(model, spec: SampleOutputs, values, gauges=None) -> dict:
     """The named channels of the outputs ``values`` (N, len(output_columns)), in the layout of
     :func:`output_columns`, plus the bridge outputs of the gauge sets with a gauge factor."""
-    columns = output_columns(model, spec)
+    gauges = gauges or (StrainGauges(model, spec.gauges) if spec.gauges else None)
+    columns = output_columns(model, spec, gauges)
     channels = {name: (unit, values[:, k]) for k, (name, unit) in enumerate(columns)}
-    if spec.gauges:
-        gauges = StrainGauges(model, spec.gauges)
+    if gauges:
         strains = values[:, len(columns) - len(gauges.names):]
         channels.update({name: item for name, item in gauges.strain_channels(strains).items()
                          if name not in channels})
