@@ -215,9 +215,11 @@ class COutputs:
         spec = sample_outputs(outputs)
         return None if spec is None else cls(model, spec)
 
-    def channels(self, rows):
-        """The named channels of written rows (n, SAMPLE_WIDTH + width)."""
-        return channels_of_values(self.model, self.spec, rows[:, rows.shape[1] - self.width:], self.strain_gauges)
+    def channels(self, rows, partial):
+        """The named channels of written rows (n, SAMPLE_WIDTH + width), the SimulationResult of their
+        state columns `partial`."""
+        return channels_of_values(self.model, self.spec, rows[:, rows.shape[1] - self.width:], partial,
+                                  self.strain_gauges)
 
 
 def _row_width(model, outputs):
@@ -473,7 +475,7 @@ def _outcome(model, index, report, rows, options, on_failure, prescribed_joints=
     written = rows[:report.n_written]
     partial = result(model, options.times[:report.n_written], written, stats, prescribed_joints)
     if outputs is not None:
-        partial = partial.with_channels(outputs.channels(written))
+        partial = partial.with_channels(outputs.channels(written, partial))
     if report.status == model.c_symbol("SIM_OK"):
         return partial
     error = simulation_error(model, report.t, list(report.y), _reason(model, report, options), partial,

@@ -210,16 +210,15 @@ _KIND_COLUMNS = {
 }
 
 
-def channels_of_values(model, spec: SampleOutputs, values, gauges=None) -> dict:
-    """The named channels of the outputs ``values`` (N, len(output_columns)), in the layout of
-    :func:`output_columns`, plus the bridge outputs of the gauge sets with a gauge factor."""
+def channels_of_values(model, spec: SampleOutputs, values, result, gauges=None) -> dict:
+    """The named channels of the outputs ``values`` (N, len(output_columns)) of ``result``'s samples,
+    in the layout of :func:`output_columns`, plus the bridge outputs of the gauge sets with a gauge
+    factor (:meth:`StrainGauges.channels`: a scale of the strains)."""
     gauges = gauges or (StrainGauges(model, spec.gauges) if spec.gauges else None)
     columns = output_columns(model, spec, gauges)
     channels = {name: (unit, values[:, k]) for k, (name, unit) in enumerate(columns)}
     if gauges:
-        strains = values[:, len(columns) - len(gauges.names):]
-        channels.update({name: item for name, item in gauges.strain_channels(strains).items()
-                         if name not in channels})
+        channels.update({name: item for name, item in gauges.channels(result).items() if name not in channels})
     return channels
 
 
@@ -266,4 +265,4 @@ def with_kinematics(result, model, outputs=KINEMATIC_OUTPUTS):
     spec = sample_outputs(outputs)
     if tuple(result.coordinates) != tuple(model.coordinates):
         raise ValueError(f"the result's coordinates {result.coordinates} are not the model's {model.coordinates}")
-    return result.with_channels(channels_of_values(model, spec, output_values(model, result, spec)))
+    return result.with_channels(channels_of_values(model, spec, output_values(model, result, spec), result))

@@ -280,10 +280,7 @@ class StrainGauges:
         if result.coordinates != structure_of(self.robot).coordinates():
             raise GaugeError(f"the result's coordinates {result.coordinates} are not the robot's "
                              f"{structure_of(self.robot).coordinates()}")
-        return self.strain_channels(self.strain(result.x))
-
-    def strain_channels(self, strains) -> dict[str, tuple[str, np.ndarray]]:
-        """The channels of :meth:`channels` from the gauges' strain histories (N, gauges)."""
+        strains = self.strain(result.x)
         out = {name: (unit, strains[:, k]) for k, (name, unit) in enumerate(zip(self.names, self.units))}
         start = 0
         for g in self.gauge_sets:
