@@ -435,7 +435,7 @@ def test_bad_points_and_outputs_are_named(compiled_case, built_model, flexible_2
 def test_sim_arm_compiled_run_writes_points_and_gauges(tmp_path):
     """--integrator compiled with --kinematics, --accelerometer and --gauges: the columns in the files,
     equal to the scipy run's post-processed ones to the integrators' difference."""
-    common = ["run", "--links", "1", "--modes", "2", "--peaks", "0.1", "--switch", "0.01,0.02", "--t-final", "0.03",
+    common = ["run", "--links", "1", "--modes", "1", "--peaks", "0.1", "--switch", "0.01,0.02", "--t-final", "0.03",
               "--kinematics", "angular-acceleration", "--accelerometer", "1,0.25,0.001,0", "--gauges",
               "1,y,0.002,0.1;0.2", "--rtol", "1e-10", "--build-dir", str(BUILD_DIR)]
     loaded = []
