@@ -383,6 +383,8 @@ def test_compiled_outputs_equal_the_post_processed_ones(compiled_case):
     assert all(np.abs(run.channel(name) - values).max() <= 1e-14 * np.abs(values).max()
                for name, (_, values) in gauges.items())
     assert "eps1y_2_bridge" in gauges and len(run.channels) == 2 * 30 + 3 * 24 + 6 + 2
+    scipy = flexarm.simulate(model, table, 0.05, output_rate=2000, outputs=SPEC)   # post-processed
+    assert [(n, u) for n, u, _ in scipy.channels] == [(n, u) for n, u, _ in run.channels]
 
 
 def test_compiled_outputs_of_a_batch_and_a_prescribed_run(compiled_case, flexible_2link):
