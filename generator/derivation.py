@@ -528,6 +528,19 @@ class _Link:
             v[0] += self.shortening.gravity_partial(f)
         return v
 
+    def nd_planar(self, rec: _Recorder, f: int) -> sp.Matrix:
+        """N_dot_if reduced for the trace of a planar arm (:func:`_planar_gram`): the x-y block's
+        (0, 0) + (1, 1) and (0, 1) - (1, 0) at (0, 0) and (0, 1), summed over the modes before they
+        are recorded, so that the (0, 1) - (1, 0) of C1_iff, V_ff - V_ff, cancels."""
+        full = [self.c1_full(k, f) for k in range(len(self.link.modes))]
+        reduced = sum((d * c for d, c in zip(self.delta_dot, full)), sp.zeros(4, 4))
+        reduced[0, 0] = rec.scalar(f"Ndp{self.i}_{f + 1}_0",
+                                   sum(d * (c[0, 0] + c[1, 1]) for d, c in zip(self.delta_dot, full)))
+        reduced[0, 1] = rec.scalar(f"Ndp{self.i}_{f + 1}_1",
+                                   sum(d * (c[0, 1] - c[1, 0]) for d, c in zip(self.delta_dot, full)))
+        reduced[1, 0] = reduced[1, 1] = 0
+        return reduced
+
     def inertia_sums(self, rec: _Recorder):
         """N_if (eq. 33), B5_i (eq. 25), B4_i (eq. 24) and N_dot_if = sum_k delta_dot_ik C1_ikf; with
         stiffening C1_ikf depends on delta (recorded once, ``C1s``) and N_dot_if = 1/2 int rho r_dot
@@ -583,6 +596,22 @@ def make_inputs(structure: Structure) -> Inputs:
                   xdd=sp.symbols(f"xdd_0:{n}", **real))
 
 
+def _planar_gram(r: int, c: int, value):
+    """Entry (r, c) of the x-y block of X_h^T T_h for a planar arm, as (key, factor) on its (0, 0)
+    or (0, 1) entry: the blocks are scaled rotations, so (1, 1) = (0, 0) and (1, 0) = -(0, 1)."""
+    if r == c:
+        return (0, 0), value
+    return (0, 1), value if r == 0 else -value
+
+
+def planar(structure: Structure) -> bool:
+    """Every frame's x-y block is a scaled rotation about z: the joints after the first are untwisted
+    and every mode displaces along x or y and rotates about z or not at all."""
+    return (all(link.twist == (1, 0) for link in structure.links[1:])
+            and all(FAMILY_COMPONENTS[m.family][0] in (0, 1) and FAMILY_COMPONENTS[m.family][1] in (2, -1)
+                    for link in structure.links for m in link.modes))
+
+
 class _Derivator:
     """Carries out Steps 1-7 once for a structure, recording every intermediate matrix."""
 
@@ -604,6 +633,7 @@ class _Derivator:
         self.gravity_base = sp.Matrix([self.params("gx"), self.params("gy"), self.params("gz"), 0])
         self.springs = {}   # link number -> the recorded torque of its elastic joint
         self.frame_grams = {}   # (X, h, r, c) -> (X_h^T T_h)_rc, see frame_trace
+        self.planar = planar(structure)
 
     # -- Step 1 ---------------------------------------------------------------------------------------
     def transforms(self):
@@ -759,7 +789,8 @@ class _Derivator:
     def own_link_terms(self, s: _Coordinate) -> sp.Expr:
         """Eq. 67's terms of link h's own deformation: inertia, gravity, stiffness and damping."""
         h, f, lk = s.link, s.mode, self.links[s.link - 1]
-        inertial = self.frame_trace("Tddv", h, self.N[h][f]) + 2 * self.frame_trace("Td", h, self.Nd[h][f])
+        nd = lk.nd_planar(self.rec, f) if self.planar and lk.shortening else self.Nd[h][f]
+        inertial = self.frame_trace("Tddv", h, self.N[h][f]) + 2 * self.frame_trace("Td", h, nd)
         if lk.shortening:
             inertial += self.frame_trace("T", h, lk.shortening.bv_mode(f))
         c6 = lk.rbar_partial(f)
@@ -775,8 +806,12 @@ class _Derivator:
         symmetric = name == "T"
         terms = {}
         for r, c in ((r, c) for r in range(4) for c in range(4) if psi[r, c] != 0):
-            key = (min(r, c), max(r, c)) if symmetric else (r, c)
-            terms[key] = terms.get(key, 0) + psi[r, c]
+            key, value = ((min(r, c), max(r, c)) if symmetric else (r, c)), psi[r, c]
+            if self.planar and max(r, c) <= 1:
+                key, value = _planar_gram(r, c, value)
+                if symmetric and key == (0, 1):
+                    continue
+            terms[key] = terms.get(key, 0) + value
         return sp.Add(*[value * self.frame_gram(name, h, *key) for key, value in terms.items()])
 
     def frame_gram(self, name: str, h: int, r: int, c: int) -> sp.Expr:
