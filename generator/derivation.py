@@ -421,13 +421,16 @@ class _Link:
     def link_matrices(self, rec: _Recorder):
         """E_i (eq. 6), E_dot_i, the partial derivatives dE_i/ddelta_f (M_if, eq. 8; with stiffening
         plus the tip's shortening and the second-order rotation's ½ (Theta_f Theta + Theta Theta_f))
-        and the velocity part of E_ddot_i (zero without stiffening)."""
+        and the velocity part of E_ddot_i (zero without stiffening). E_dot_i takes the second-order
+        rotation's rate as ½ (Theta_dot Theta + Theta Theta_dot), and the tip's shortening as
+        u(l) = ½ sum_f delta_f du(l)/ddelta_f (u is quadratic in delta), from the recorded partials."""
         h = sp.eye(4)
         h[0, 3] = self.param("l{i}")
         modes = [self.mode_matrix(f) for f in range(len(self.link.modes))]
         e = h + sum((dj * m for dj, m in zip(self.delta, modes)), sp.zeros(4, 4))
         e_ddot = sp.zeros(4, 4)
         partials = list(modes)
+        e_dot = sum((dj * m for dj, m in zip(self.delta_dot, modes)), sp.zeros(4, 4))
         if self.second_order_tip:
             turn, rate = (rec.matrix(f"{name}{self.i}", _rotation_block(
                 sum((a * m for a, m in zip(amplitudes, modes)), sp.zeros(4, 4))))
@@ -435,14 +438,16 @@ class _Link:
             e += rec.matrix(f"Rq{self.i}", turn * turn / 2)
             partials = [p + (_rotation_block(m) * turn + turn * _rotation_block(m)) / 2
                         for p, m in zip(partials, modes)]
+            e_dot += (rate * turn + turn * rate) / 2
             e_ddot += rate * rate
         if self.stiffening:
             self.shortening = sh = _Shortening(self, rec)
-            e += sh.tip(sh.kappa) * E03
-            partials = [p + sh.tip(sh.partials(f)) * E03 for f, p in enumerate(partials)]
+            tip = [rec.scalar(f"ul{self.i}_{f}", sh.tip(sh.partials(f))) for f in range(len(partials))]
+            e += sum(d * t for d, t in zip(self.delta, tip)) / 2 * E03
+            partials = [p + t * E03 for t, p in zip(tip, partials)]
+            e_dot += sum(d * t for d, t in zip(self.delta_dot, tip)) * E03
             e_ddot += sh.tip(sh.kappa_ddot) * E03
         e_ddot = rec.matrix(f"Eddv{self.i}", e_ddot)
-        e_dot = sum((dj * m for dj, m in zip(self.delta_dot, partials)), sp.zeros(4, 4))
         return rec.matrix(f"E{self.i}", e), rec.matrix(f"Ed{self.i}", e_dot), partials, e_ddot
 
     def c1_full(self, k: int, f: int) -> sp.Matrix:
