@@ -31,6 +31,7 @@ def generate_sources(structure, meta: dict, stats: dict | None = None, progress=
     from .c_printer import print_model
     from .derivation import derive
     from .jacobian import jacobian_derivation
+    from .link_loads import link_loads_derivation
     from .optimise import make_routine, make_routines
 
     stats = {} if stats is None else stats
@@ -41,6 +42,7 @@ def generate_sources(structure, meta: dict, stats: dict | None = None, progress=
     stats["derive"], clock = time.perf_counter() - clock, time.perf_counter()
     report("optimising expressions (common subexpressions)")
     routines = make_routines(derivation)
+    routines["link_loads"] = make_routine(link_loads_derivation(derivation), "link_loads")
     if jacobians:
         report("differentiating for the linearisation (forward mode)")
         routines["linearise"] = make_routine(jacobian_derivation(derivation), "linearise")

@@ -35,6 +35,7 @@ OUTPUT_DECLARATIONS = {"dynamics": "double *restrict I, double *restrict Re",
                        "frame_velocities": "double *restrict frame_velocities",
                        "ee_jacobian": "double *restrict ee_jacobian",
                        "tip_accelerations": "double *restrict tip_accelerations",
+                       "link_loads": "double *restrict link_loads",
                        "linearise": "double *restrict drdx, double *restrict drdxd"}
 
 
@@ -203,7 +204,9 @@ def layout_comment(meta: dict, linearise: bool = False) -> str:
              f" * ee_jacobian [6*{meta['ndof']}]: end effector's v (rows 0-2) and omega (rows 3-5), base frame, "
              "per coordinate rate, row-major",
              f" * tip_accelerations [{meta['n_links']}*9]: per tip: a (base frame), a - g (base frame), "
-             "a - g (tip frame) [m/s^2]"]
+             "a - g (tip frame) [m/s^2]",
+             f" * link_loads [{meta['n_links']}*15]: per link, its frame: the outboard's force [N] and moment "
+             "[N m] on its tip, a - g of its origin [m/s^2], omega [rad/s], alpha [rad/s^2]"]
     if linearise:
         lines.append(f" * dxdd_dx, dxdd_dxd [{meta['ndof']}*{meta['ndof']}], dxdd_dtau [{meta['ndof']}*"
                      f"{meta['n_links']}]: Jacobians of xdd, row-major")

@@ -30,6 +30,8 @@ ROUTINES = {
     "frame_velocities": (("x", "xd", "p"), ("frame_velocities",)),
     "ee_jacobian": (("x", "p"), ("ee_jacobian",)),
     "tip_accelerations": (("x", "xd", "xdd", "p"), ("tip_accelerations",)),
+    # from the link-loads derivation (.link_loads): the loads on every link, from the recursion
+    "link_loads": (("x", "xd", "xdd", "p"), ("link_loads",)),
     # the articulated solve's quantities (.chain) with Re, for accel of a long chain
     "chain": (("x", "xd", "tau", "p"), ("S", "Re")),
     # from the Jacobian derivation (.jacobian): d(I xdd - Re)/dx and /dxd, row-major

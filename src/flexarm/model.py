@@ -453,6 +453,34 @@ class Model:
                                            self._ptr(out))
         return out
 
+    def link_loads(self, x, xd, xdd) -> np.ndarray:
+        """The loads on every link at (x, xd, xdd), each in its own frame i (docs/model.md, "Link
+        loads"), shape (n_links, 5, 3):
+
+        - ``[i, 0]`` the force [N] and ``[i, 1]`` the moment [N m] about link i's deformed tip that the
+          outboard material (links i+1.., their motors, the payload) exerts on the tip (zero on the
+          last link, whose payload is its own tip mass); the lever arms in the tip frame, so that
+          their virtual work on each mode's tip displacement and rotation is the mode's generalised
+          force exactly;
+        - ``[i, 2]`` the acceleration of frame i's origin minus gravity [m/s^2], ``[i, 3]`` frame i's
+          angular velocity [rad/s], ``[i, 4]`` its angular acceleration [rad/s^2].
+
+        Raises
+        ------
+        ValueError
+            When a joint beyond the first has a rotor (``rotor_inertia``): its reaction on the
+            previous link's tip is not in the loads.
+        """
+        spinning = [k + 1 for k, joint in enumerate(self.robot.joints) if k > 0 and joint.has_rotor]
+        if spinning:
+            raise ValueError(f"link_loads: joints {spinning} have a rotor (rotor_inertia > 0), whose reaction "
+                             "on the previous link's tip the link loads leave out; give those joints "
+                             "rotor_inertia = 0")
+        x, xd, xdd = (_as_vector(v, self.ndof, name) for v, name in ((x, "x"), (xd, "xd"), (xdd, "xdd")))
+        out = np.empty((self.n_links, 5, 3))
+        self.c_symbol("link_loads")(self._ptr(x), self._ptr(xd), self._ptr(xdd), self._p_ptr, self._ptr(out))
+        return out
+
     def __repr__(self) -> str:
         return (f"<flexarm.Model {self.robot.name!r}: {self.n_links} links, ndof {self.ndof} "
                 f"({', '.join(self.coordinates)}), built in {self.info.directory}>")

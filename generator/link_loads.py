@@ -1,0 +1,86 @@
+"""Link loads: the derivation's acceleration recursion -> the loads on every link, in its own frame.
+
+A branch of the pipeline's "symbolic derivation" stage (docs/model.md, "Link loads"). In: a
+:class:`~.derivation.Derivation` of :func:`.derivation.derive` (its ``recursion``) with the
+accelerations ``xdd`` an input; out: a :class:`~.derivation.Derivation` whose output ``link_loads``
+holds, per link i (15 entries, all in frame i's axes):
+
+  [0:3]   F_i: the force the outboard material (links i+1.., their motors and payload) exerts on
+          link i's tip [N]
+  [3:6]   M_i: its moment about link i's deformed tip [N m]
+  [6:9]   a_i - g: the linear acceleration of frame i's origin minus gravity [m/s^2]
+  [9:12]  omega_i: frame i's angular velocity [rad/s]
+  [12:15] alpha_i: its angular acceleration [rad/s^2]
+
+The backward composite Qt_{i+1} of :mod:`.inverse_dynamics` (the frames' total accelerations
+included) carried to link i's tip, X = 2 A_{i+1} Qt_{i+1}, is the outboard material's
+``int p (r_ddot - g)^T dm``, p its position in link i's tip frame (homogeneous), r_ddot - g in frame 1:
+its homogeneous row is the material's ``int (r_ddot - g) dm``, the antisymmetric part of its 3x3
+block times R_i its ``int p x R_i^T (r_ddot - g) dm``. So, with R_i the rotation block of T_i,
+``F_i = -R_i^T int (r_ddot - g) dm`` and ``M_i = -int p x R_i^T (r_ddot - g) dm``: the pair whose
+virtual work on the tip's displacement r_f(l) and rotation theta_f(l) of every mode f of link i is the
+outboard's part of that mode's equation (2 Tr(T_i M_if A_{i+1} Qt_{i+1})), exactly. The rotary
+inertias sit in the pseudo-inertias (rotary_inertia "absolute"), so M_i holds their Euler moments.
+The frame's rates come from the skew parts of R^T R_dot and R^T R_ddot (exact for orthogonal R).
+"""
+from __future__ import annotations
+
+import sympy as sp
+
+from .derivation import Derivation, _Recorder
+from .inverse_dynamics import _frame_accelerations, _mode_accelerations, _total_accelerations, _total_moments
+
+LOADS_PER_LINK = 15
+
+
+def _vee_skew(m: sp.Matrix) -> list:
+    """vee of the skew part of a 3x3 matrix: (m21 - m12, m02 - m20, m10 - m01) / 2."""
+    return [(m[2, 1] - m[1, 2]) / 2, (m[0, 2] - m[2, 0]) / 2, (m[1, 0] - m[0, 1]) / 2]
+
+
+def _tip_loads(d, rec: _Recorder, i: int, moments: dict) -> list:
+    """F_i and M_i (module docstring) from X = 2 A_{i+1} Qt_{i+1}; zero on the last link."""
+    if i == d.n:
+        return [sp.Integer(0)] * 6
+    rotation = d.T[i][:3, :3]
+    carried = rec.matrix(f"Xl{i}", 2 * d.A[i + 1] * moments[i + 1])
+    force = -(rotation.T * carried[3, :3].T)
+    lever = carried[:3, :3] * rotation
+    return list(force) + [2 * e for e in _vee_skew(lever)]
+
+
+def _root_motion(d, i: int, total: dict) -> list:
+    """a_i - g, omega_i, alpha_i of frame i in its own axes (module docstring)."""
+    rotation = d.T[i][:3, :3]
+    linear = rotation.T * (total[i][:3, 3] - d.gravity[:3, 0])
+    return (list(linear) + _vee_skew(rotation.T * d.Td[i][:3, :3])
+            + _vee_skew(rotation.T * total[i][:3, :3]))
+
+
+def link_loads_derivation(derivation: Derivation) -> Derivation:
+    """The loads on every link (module docstring) at (x, xd, xdd).
+
+    Parameters
+    ----------
+    derivation : Derivation
+        From :func:`.derivation.derive` (its ``recursion`` and its inputs, ``xdd`` among them).
+
+    Returns
+    -------
+    Derivation
+        The original assignments followed by the recursion's (Ta, Tt, Qt, Xl); the output
+        ``link_loads``, :data:`LOADS_PER_LINK` entries per link.
+    """
+    d = derivation.recursion
+    if d is None:
+        raise ValueError("derivation.recursion is None: the link loads need the derivator's matrices "
+                         "(a Derivation from derive())")
+    rec, xdd = _Recorder(), derivation.inputs.xdd
+    modes = _mode_accelerations(d, xdd)
+    total = _total_accelerations(d, rec, _frame_accelerations(d, rec, xdd))
+    moments = _total_moments(d, rec, total, modes)
+    loads = []
+    for i in range(1, d.n + 1):
+        loads += _tip_loads(d, rec, i, moments) + _root_motion(d, i, total)
+    return Derivation(derivation.structure, derivation.inputs, tuple(derivation.assignments) + tuple(rec.assignments),
+                      {"link_loads": loads})
