@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 from numbers import Real
 
 import numpy as np
@@ -244,6 +245,53 @@ def first_link_loads(robot: Robot, q, qdd) -> tuple[LinkLoads, ...]:
     if link.modes.z:
         loads.append(LinkLoads(1, "z", tip_force=M * g_z, distributed=(rho_a * g_z,)))
     return tuple(loads)
+
+
+def link_loads(model, x, xd, xdd) -> tuple[LinkLoads, ...]:
+    """The loads on every link, one :class:`LinkLoads` per link and bending family with modes, from
+    the model's generated link loads (:meth:`flexarm.Model.link_loads`) at one state.
+
+    For link i, in frame i (a0 - g, omega, alpha of the frame's origin, F and M of the outboard
+    material on the tip): the undeformed line's point eta accelerates by
+    ``a0 + alpha x eta e_x + omega x (omega x eta e_x)``, so per length ``p_y = -rhoA ((a0 - g)_y +
+    (alpha_z + omega_x omega_y) eta)``, ``p_z = -rhoA ((a0 - g)_z + (omega_z omega_x - alpha_y) eta)``;
+    the tip force is F plus the same of the link's own tip mass at eta = l; the moments conjugate to
+    Psi (about z_i for y, -y_i for z) are M_z, -M_y, and, with rotary_inertia "absolute", minus the
+    Euler moments ``J alpha + omega x J omega`` of the sections (per length) and of the tip inertia.
+    :func:`first_link_loads` is the case of link 1 turning about z_1 (loads of the elastic motion's
+    inertia are left to the modes, as there).
+
+    Parameters
+    ----------
+    model : flexarm.Model
+    x, xd, xdd : array-like, shape (ndof,)
+        The state and its accelerations (``model.accel(x, xd, tau)``, or zeros in a static
+        equilibrium).
+    """
+    loads, out = model.link_loads(x, xd, xdd), []
+    absolute = model.robot.rotary_inertia == "absolute"
+    for i, link in enumerate(model.robot.links, start=1):
+        force, moment, a0, w, alpha = loads[i - 1]
+        rho_a, M, l = link.section.mass_per_length, link.tip_mass, link.length
+        J, J_tip = np.asarray(link.section.rotary_inertia), np.asarray(link.tip_inertia)
+        euler = partial(_euler_moment, w=w if absolute else 0.0 * w, alpha=alpha if absolute else 0.0 * alpha)
+        sway_y, sway_z = alpha[2] + w[0] * w[1], w[2] * w[0] - alpha[1]
+        if link.modes.y:
+            out.append(LinkLoads(i, "y", tip_force=force[1] - M * (a0[1] + sway_y * l),
+                                 tip_moment=moment[2] - euler(J_tip)[2],
+                                 distributed=(-rho_a * a0[1], -rho_a * sway_y),
+                                 distributed_moment=(-euler(J)[2],)))
+        if link.modes.z:
+            out.append(LinkLoads(i, "z", tip_force=force[2] - M * (a0[2] + sway_z * l),
+                                 tip_moment=-moment[1] + euler(J_tip)[1],
+                                 distributed=(-rho_a * a0[2], -rho_a * sway_z),
+                                 distributed_moment=(euler(J)[1],)))
+    return tuple(out)
+
+
+def _euler_moment(inertia, w, alpha) -> np.ndarray:
+    """J alpha + omega x J omega of a diagonal inertia J (its diagonal ``inertia``)."""
+    return inertia * alpha + np.cross(w, inertia * w)
 
 
 def _numeric(value) -> bool:
