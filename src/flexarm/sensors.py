@@ -25,7 +25,8 @@ the gauge's family with amplitudes delta_k:
 
 Static correction (docs/model.md, "Strain gauges"): the modal bending strain converges slowly (N^-2,
 worst at the free tip). Given the loads on a link (:class:`LinkLoads`; :func:`first_link_loads` for
-link 1's gravity and hub motion), :meth:`StrainGauges.strain` adds the exact static beam's strain of
+link 1's gravity and hub motion, :func:`link_loads` for every link's from the model's generated
+link loads), :meth:`StrainGauges.strain` adds the exact static beam's strain of
 the loads minus the truncated modes' static strain (the mode-acceleration method): exact in statics
 with any number of modes, and in motion the modes carry only the response to the inertia forces.
 
@@ -225,8 +226,7 @@ def first_link_loads(robot: Robot, q, qdd) -> tuple[LinkLoads, ...]:
     ``p_z = rhoA g_1z`` and the sections' moment ``-J_zz qdd`` (family y); at the tip the tip mass's
     ``M (g_1y - qdd l)``, ``M g_1z`` and ``-J_tip,zz qdd``. (The centripetal part is axial, so qd does
     not enter; the centrifugal force of the bent link is an inertia force of its elastic motion.) These
-    are all the loads on a one-link arm; on a longer arm add the tip force and moment of the
-    outboard links as another LinkLoads on link 1 (loads add).
+    are all the loads on a one-link arm; :func:`link_loads` gives every link's on a longer arm.
     """
     robot = require_robot(robot, "first_link_loads()")
     q, qdd = np.asarray(q, dtype=float), np.asarray(qdd, dtype=float)
