@@ -186,3 +186,17 @@ def test_link_1_in_motion_has_first_link_loads_plus_the_tip_loads(sagged_arm):
     ours = [L for L in sensors.link_loads(model, x, xd, xdd) if L.link == 1]
     reference = gauges.static_correction(closed_form)
     assert relative_error(gauges.static_correction(ours), reference) < 1e-12
+
+
+def test_histories_are_the_samples_loads(sagged_arm):
+    model, x = sagged_arm
+    rng = np.random.default_rng(5)
+    states = [random_state(model.robot, rng, rate=1.0) for _ in range(3)]
+    xs, xds = np.array([s[0] for s in states]), np.array([s[1] for s in states])
+    xdds = np.array([model.accel(x, xd, np.zeros(model.n_links)) for x, xd in states])
+    histories = sensors.link_loads(model, xs, xds, xdds)
+    for k in range(3):
+        for L, sample in zip(histories, sensors.link_loads(model, xs[k], xds[k], xdds[k])):
+            assert all(np.array_equal(h[k], v) for h, v in zip(L.components(), sample.components()))
+    with pytest.raises(ValueError, match="x, xd, xdd must have one shape"):
+        sensors.link_loads(model, xs, xds[:2], xdds)

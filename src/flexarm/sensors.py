@@ -249,7 +249,8 @@ def first_link_loads(robot: Robot, q, qdd) -> tuple[LinkLoads, ...]:
 
 def link_loads(model, x, xd, xdd) -> tuple[LinkLoads, ...]:
     """The loads on every link, one :class:`LinkLoads` per link and bending family with modes, from
-    the model's generated link loads (:meth:`flexarm.Model.link_loads`) at one state.
+    the model's generated link loads (:meth:`flexarm.Model.link_loads`): numbers at one state, or
+    histories along a trajectory.
 
     For link i, in frame i (a0 - g, omega, alpha of the frame's origin, F and M of the outboard
     material on the tip): the undeformed line's point eta accelerates by
@@ -264,28 +265,33 @@ def link_loads(model, x, xd, xdd) -> tuple[LinkLoads, ...]:
     Parameters
     ----------
     model : flexarm.Model
-    x, xd, xdd : array-like, shape (ndof,)
+    x, xd, xdd : array-like, shape (ndof,) or (N, ndof)
         The state and its accelerations (``model.accel(x, xd, tau)``, or zeros in a static
-        equilibrium).
+        equilibrium), one row per sample for a history (e.g. a SimulationResult's x, xd).
     """
-    loads, out = model.link_loads(x, xd, xdd), []
-    absolute = model.robot.rotary_inertia == "absolute"
+    x, xd, xdd = (np.asarray(v, dtype=float) for v in (x, xd, xdd))
+    if x.ndim not in (1, 2) or not x.shape == xd.shape == xdd.shape:
+        raise ValueError(f"link_loads: x, xd, xdd must have one shape, (ndof,) or (N, ndof); got {x.shape}, "
+                         f"{xd.shape}, {xdd.shape}")
+    loads = (model.link_loads(x, xd, xdd) if x.ndim == 1 else
+             np.array([model.link_loads(*sample) for sample in zip(x, xd, xdd)]).reshape(-1, model.n_links, 5, 3))
+    absolute, out = model.robot.rotary_inertia == "absolute", []
     for i, link in enumerate(model.robot.links, start=1):
-        force, moment, a0, w, alpha = loads[i - 1]
+        force, moment, a0, w, alpha = np.moveaxis(loads[..., i - 1, :, :], -2, 0)
         rho_a, M, l = link.section.mass_per_length, link.tip_mass, link.length
         J, J_tip = np.asarray(link.section.rotary_inertia), np.asarray(link.tip_inertia)
         euler = partial(_euler_moment, w=w if absolute else 0.0 * w, alpha=alpha if absolute else 0.0 * alpha)
-        sway_y, sway_z = alpha[2] + w[0] * w[1], w[2] * w[0] - alpha[1]
+        sway_y, sway_z = alpha[..., 2] + w[..., 0] * w[..., 1], w[..., 2] * w[..., 0] - alpha[..., 1]
         if link.modes.y:
-            out.append(LinkLoads(i, "y", tip_force=force[1] - M * (a0[1] + sway_y * l),
-                                 tip_moment=moment[2] - euler(J_tip)[2],
-                                 distributed=(-rho_a * a0[1], -rho_a * sway_y),
-                                 distributed_moment=(-euler(J)[2],)))
+            out.append(LinkLoads(i, "y", tip_force=force[..., 1] - M * (a0[..., 1] + sway_y * l),
+                                 tip_moment=moment[..., 2] - euler(J_tip)[..., 2],
+                                 distributed=(-rho_a * a0[..., 1], -rho_a * sway_y),
+                                 distributed_moment=(-euler(J)[..., 2],)))
         if link.modes.z:
-            out.append(LinkLoads(i, "z", tip_force=force[2] - M * (a0[2] + sway_z * l),
-                                 tip_moment=-moment[1] + euler(J_tip)[1],
-                                 distributed=(-rho_a * a0[2], -rho_a * sway_z),
-                                 distributed_moment=(euler(J)[1],)))
+            out.append(LinkLoads(i, "z", tip_force=force[..., 2] - M * (a0[..., 2] + sway_z * l),
+                                 tip_moment=-moment[..., 1] + euler(J_tip)[..., 1],
+                                 distributed=(-rho_a * a0[..., 2], -rho_a * sway_z),
+                                 distributed_moment=(euler(J)[..., 1],)))
     return tuple(out)
 
 
