@@ -200,3 +200,33 @@ def test_histories_are_the_samples_loads(sagged_arm):
             assert all(np.array_equal(h[k], v) for h, v in zip(L.components(), sample.components()))
     with pytest.raises(ValueError, match="x, xd, xdd must have one shape"):
         sensors.link_loads(model, xs, xds[:2], xdds)
+
+
+def _outboard_points(model, x):
+    """Link 2's quadrature points (and payload) in the base frame: the tip frame's pose of link 1 times
+    A_2 times the deformed line; with their masses."""
+    points, mass = _link_points(model, x, 2)
+    placed = model.frame_poses(x)[0] @ _joint_transform(model.robot.joints[1], x[model.joint_indices[1]])
+    return placed[:3, :3] @ points + placed[:3, 3:], mass
+
+
+def test_link_1_tip_force_in_motion_is_the_outboard_rate_of_momentum(sagged_arm):
+    """In motion, F_1 = -R_1^T sum m (a - g) over link 2 and its payload, the accelerations a the second
+    time derivative of the points' positions along x + t xd + t^2/2 xdd (central differences with
+    Richardson extrapolation of the generated poses)."""
+    model, _ = sagged_arm
+    rng = np.random.default_rng(7)
+    x, xd = random_state(model.robot, rng, rate=3.0)
+    xdd = model.accel(x, xd, rng.uniform(-0.5, 0.5, model.n_links))
+
+    def second_difference(h):
+        at = lambda t: _outboard_points(model, x + t * xd + t * t / 2 * xdd)[0]
+        return (at(h) - 2 * at(0.0) + at(-h)) / h**2
+
+    h = 2.5e-4   # the error falls as h^4: 2e-5 at h = 2e-3, 8e-8 at 5e-4 (accelerations ~1e3 m/s^2)
+    accelerations = (4 * second_difference(h / 2) - second_difference(h)) / 3
+    _, mass = _outboard_points(model, x)
+    joint = model.robot.joints[0]
+    R1 = _rotation("x", joint.alpha) @ _rotation("z", joint.theta0 + x[model.joint_indices[0]])
+    expected = -R1.T @ ((accelerations - np.asarray(model.robot.gravity)[:, None]) * mass).sum(axis=1)
+    assert relative_error(model.link_loads(x, xd, xdd)[0, 0], expected) < 1e-7
