@@ -58,12 +58,14 @@ def test_tip_loads_and_frame_motion_equal_pinocchio_in_the_rigid_limit(state, sp
 
 @pytest.fixture(scope="module")
 def sagged_arm(built_model):
-    """A spatial two-link arm (twisted joint 2, motor and payload with rotary inertia, three y and
-    three z modes per link) sagged under gravity at locked joint angles: (model, x)."""
+    """A spatial two-link arm (twisted joint 2, a motor with rotary inertia, link 1's sections with
+    and link 2's without rotary inertia, so that the outboard is point masses whose moment in motion
+    differences of positions give; three y and three z modes per link) sagged under gravity at
+    locked joint angles: (model, x)."""
     link1 = Link(length=0.5, section=soft_section(0.5, 2.0), modes=ModeCounts(y=3, z=3), tip_mass=0.3,
                  tip_inertia=(1.0e-3, 2.0e-3, 3.0e-3))
-    link2 = Link(length=0.4, section=soft_section(0.3, 1.0, (2.0e-4, 1.0e-4, 1.5e-4)), modes=ModeCounts(y=3, z=3),
-                 theory="euler-bernoulli", tip_mass=0.1, tip_inertia=(5.0e-4, 3.0e-4, 4.0e-4))
+    link2 = Link(length=0.4, section=soft_section(0.3, 1.0, (0.0, 0.0, 0.0)), modes=ModeCounts(y=3, z=3),
+                 theory="euler-bernoulli", tip_mass=0.1)
     robot = Robot(name="loads_sagged_2link",
                   joints=(Joint(alpha=0.3, d=0.1, theta0=0.2), Joint(alpha=np.pi / 2, d=0.05, theta0=-0.4)),
                   links=(link1, link2), gravity=(0.5, -1.0, -9.81))
@@ -210,23 +212,27 @@ def _outboard_points(model, x):
     return placed[:3, :3] @ points + placed[:3, 3:], mass
 
 
-def test_link_1_tip_force_in_motion_is_the_outboard_rate_of_momentum(sagged_arm):
-    """In motion, F_1 = -R_1^T sum m (a - g) over link 2 and its payload, the accelerations a the second
-    time derivative of the points' positions along x + t xd + t^2/2 xdd (central differences with
-    Richardson extrapolation of the generated poses)."""
+def test_link_1_tip_loads_in_motion_are_the_outboard_rates_of_momentum(sagged_arm):
+    """In motion, F_1 = -R_1^T sum m (a - g) and M_1 = -sum m p x R_1^T (a - g) over link 2's line of
+    mass and its payload (point masses: no rotary inertia), p their positions in link 1's tip frame,
+    the accelerations a the second time derivative of the points' base-frame positions along
+    x + t xd + t^2/2 xdd (central differences with Richardson extrapolation of the generated poses)."""
     model, _ = sagged_arm
     rng = np.random.default_rng(7)
-    x, xd = random_state(model.robot, rng, rate=3.0)
-    xdd = model.accel(x, xd, rng.uniform(-0.5, 0.5, model.n_links))
+    x, xd = random_state(model.robot, rng, rate=1.0)
+    xdd = rng.uniform(-2.0, 2.0, model.ndof)   # any xdd: the balance is kinematic
 
     def second_difference(h):
         at = lambda t: _outboard_points(model, x + t * xd + t * t / 2 * xdd)[0]
         return (at(h) - 2 * at(0.0) + at(-h)) / h**2
 
-    h = 2.5e-4   # the error falls as h^4: 2e-5 at h = 2e-3, 8e-8 at 5e-4 (accelerations ~1e3 m/s^2)
+    h = 1.0e-3   # 3e-12 (4e-12 at 2e-3, 3e-11 at 2.5e-4: round-off)
     accelerations = (4 * second_difference(h / 2) - second_difference(h)) / 3
     _, mass = _outboard_points(model, x)
     joint = model.robot.joints[0]
     R1 = _rotation("x", joint.alpha) @ _rotation("z", joint.theta0 + x[model.joint_indices[0]])
-    expected = -R1.T @ ((accelerations - np.asarray(model.robot.gravity)[:, None]) * mass).sum(axis=1)
-    assert relative_error(model.link_loads(x, xd, xdd)[0, 0], expected) < 1e-7
+    specific = mass * (R1.T @ (accelerations - np.asarray(model.robot.gravity)[:, None]))
+    *_, lever, _, _ = _outboard_weight(model, x)
+    loads = model.link_loads(x, xd, xdd)
+    assert relative_error(loads[0, 0], -specific.sum(axis=1)) < 1e-9
+    assert relative_error(loads[0, 1], -np.cross(lever.T, specific.T).sum(axis=0)) < 1e-9
