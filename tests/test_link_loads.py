@@ -11,6 +11,10 @@ static correction on any link (flexarm.sensors.link_loads), against references t
 3. The same arm with gauges on both links and both bending planes: ``StrainGauges.strain`` with
    ``sensors.link_loads`` gives the static strain ``-c M(eta) / EI`` of the bending moment from
    equilibrium of the part beyond each gauge (1e-6 of the largest strain) with three modes.
+4. The same arm in motion: link 1's tip force and moment are minus the outboard point masses' rates
+   of momentum less their weight, from second differences of the generated poses (1e-9); on link 1,
+   sensors.link_loads is first_link_loads plus the tip loads (1e-12); histories are the samples'.
+5. A rotor beyond joint 1 (its reaction is not in the loads) is refused.
 """
 from __future__ import annotations
 
