@@ -18,11 +18,13 @@ static correction on any link (flexarm.sensors.link_loads), against references t
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from flexarm import Joint, Link, ModeCounts, Robot, sensors
+from flexarm import Joint, Link, Model, ModeCounts, Robot, sensors
 from flexarm.modal_integrals import shape_link
 from flexarm.modes import link_modes
 from conftest import rigid_link, soft_section
@@ -167,12 +169,12 @@ def test_gauges_on_both_links_give_the_static_strain(sagged_arm):
     assert np.abs(modal - exact).max() > 1e-4 * np.abs(exact).max()   # the correction did something
 
 
-def test_link_loads_refuse_a_rotor_beyond_joint_1(built_model):
+def test_link_loads_refuse_a_rotor_beyond_joint_1():
+    """The refusal reads only the robot, before any C call: checked without a build of the arm."""
     robot = Robot(name="loads_rotor_2link", joints=(Joint(), Joint(rotor_inertia=1.0e-5, gear_ratio=10.0)),
                   links=(rigid_link(0.3, 0.5, 0.2), rigid_link(0.2, 0.3)), gravity=(0.0, -9.81, 0.0))
-    model = built_model(robot)
     with pytest.raises(ValueError, match=r"joints \[2\] have a rotor \(rotor_inertia > 0\)"):
-        model.link_loads(np.zeros(2), np.zeros(2), np.zeros(2))
+        Model.link_loads(SimpleNamespace(robot=robot), np.zeros(2), np.zeros(2), np.zeros(2))
 
 
 def test_link_1_in_motion_has_first_link_loads_plus_the_tip_loads(sagged_arm):
