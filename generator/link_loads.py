@@ -30,9 +30,6 @@ import sympy as sp
 from .derivation import Derivation, _Recorder
 from .inverse_dynamics import _frame_accelerations, _mode_accelerations, _total_accelerations, _total_moments
 
-LOADS_PER_LINK = 15
-
-
 def _vee_skew(m: sp.Matrix) -> list:
     """vee of the skew part of a 3x3 matrix: (m21 - m12, m02 - m20, m10 - m01) / 2."""
     return [(m[2, 1] - m[1, 2]) / 2, (m[0, 2] - m[2, 0]) / 2, (m[1, 0] - m[0, 1]) / 2]
@@ -69,7 +66,7 @@ def link_loads_derivation(derivation: Derivation) -> Derivation:
     -------
     Derivation
         The original assignments followed by the recursion's (Ta, Tt, Qt, Xl); the output
-        ``link_loads``, :data:`LOADS_PER_LINK` entries per link.
+        ``link_loads``, 15 entries per link (module docstring).
     """
     d = derivation.recursion
     if d is None:
