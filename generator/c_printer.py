@@ -205,8 +205,9 @@ def layout_comment(meta: dict, linearise: bool = False) -> str:
              "per coordinate rate, row-major",
              f" * tip_accelerations [{meta['n_links']}*9]: per tip: a (base frame), a - g (base frame), "
              "a - g (tip frame) [m/s^2]",
-             f" * link_loads [{meta['n_links']}*15]: per link, its frame: the outboard's force [N] and moment "
-             "[N m] on its tip, a - g of its origin [m/s^2], omega [rad/s], alpha [rad/s^2]"]
+             f" * link_loads [{meta['n_links']}*18]: per link, its frame: the outboard's force [N] and moment "
+             "[N m] on its tip, a - g of its origin [m/s^2], omega [rad/s], alpha [rad/s^2], "
+             "the line's acceleration per eta [1/s^2]"]
     if linearise:
         lines.append(f" * dxdd_dx, dxdd_dxd [{meta['ndof']}*{meta['ndof']}], dxdd_dtau [{meta['ndof']}*"
                      f"{meta['n_links']}]: Jacobians of xdd, row-major")

@@ -3,7 +3,7 @@
 A branch of the pipeline's "symbolic derivation" stage (docs/model.md, "Link loads"). In: a
 :class:`~.derivation.Derivation` of :func:`.derivation.derive` (its ``recursion``) with the
 accelerations ``xdd`` an input; out: a :class:`~.derivation.Derivation` whose output ``link_loads``
-holds, per link i (15 entries, all in frame i's axes):
+holds, per link i (18 entries, all in frame i's axes):
 
   [0:3]   F_i: the force the outboard material (links i+1.., their motors and payload) exerts on
           link i's tip [N]
@@ -11,6 +11,8 @@ holds, per link i (15 entries, all in frame i's axes):
   [6:9]   a_i - g: the linear acceleration of frame i's origin minus gravity [m/s^2]
   [9:12]  omega_i: frame i's angular velocity [rad/s]
   [12:15] alpha_i: its angular acceleration [rad/s^2]
+  [15:18] R_i^T R_ddot_i e_x: the acceleration of the undeformed centre line per unit of eta [1/s^2]
+          (alpha x e_x + omega x (omega x e_x) when R_i is orthogonal)
 
 The backward composite Qt_{i+1} of :mod:`.inverse_dynamics` (the frames' total accelerations
 included) carried to link i's tip, X = 2 A_{i+1} Qt_{i+1}, is the outboard material's
@@ -22,6 +24,9 @@ virtual work on the tip's displacement r_f(l) and rotation theta_f(l) of every m
 outboard's part of that mode's equation (2 Tr(T_i M_if A_{i+1} Qt_{i+1})), exactly. The rotary
 inertias sit in the pseudo-inertias (rotary_inertia "absolute"), so M_i holds their Euler moments.
 The frame's rates come from the skew parts of R^T R_dot and R^T R_ddot (exact for orthogonal R).
+The undeformed line's point eta accelerates by a0 + R_ddot e_x eta; in R_i^T's axes (those of the
+model's generalised forces, -int rho r_f^T R_i^T (r_ddot - g)) that is the last entry times eta, also
+where the linearised rotations leave R_i orthogonal to first order only.
 """
 from __future__ import annotations
 
@@ -47,11 +52,13 @@ def _tip_loads(d, rec: _Recorder, i: int, moments: dict) -> list:
 
 
 def _root_motion(d, i: int, total: dict) -> list:
-    """a_i - g, omega_i, alpha_i of frame i in its own axes (module docstring)."""
+    """a_i - g, omega_i, alpha_i of frame i in its own axes and its line's acceleration per eta
+    (module docstring)."""
     rotation = d.T[i][:3, :3]
     linear = rotation.T * (total[i][:3, 3] - d.gravity[:3, 0])
-    return (list(linear) + _vee_skew(rotation.T * d.Td[i][:3, :3])
-            + _vee_skew(rotation.T * total[i][:3, :3]))
+    turning = rotation.T * total[i][:3, :3]
+    return (list(linear) + _vee_skew(rotation.T * d.Td[i][:3, :3]) + _vee_skew(turning)
+            + list(turning[:, 0]))
 
 
 def link_loads_derivation(derivation: Derivation) -> Derivation:
@@ -66,7 +73,7 @@ def link_loads_derivation(derivation: Derivation) -> Derivation:
     -------
     Derivation
         The original assignments followed by the recursion's (Ta, Tt, Qt, Xl); the output
-        ``link_loads``, 15 entries per link (module docstring).
+        ``link_loads``, 18 entries per link (module docstring).
     """
     d = derivation.recursion
     if d is None:

@@ -60,6 +60,8 @@ def test_tip_loads_and_frame_motion_equal_pinocchio_in_the_rigid_limit(state, sp
         assert relative_error(ours[i, 2], classical.linear - gravity) < 1e-10
         assert relative_error(ours[i, 3], data.v[i + 1].angular) < 1e-10
         assert relative_error(ours[i, 4], classical.angular) < 1e-10
+        w, alpha, e_x = data.v[i + 1].angular, classical.angular, np.array([1.0, 0.0, 0.0])
+        assert relative_error(ours[i, 5], np.cross(alpha, e_x) + np.cross(w, np.cross(w, e_x))) < 1e-10
 
 
 @pytest.fixture(scope="module")
@@ -242,3 +244,33 @@ def test_link_1_tip_loads_in_motion_are_the_outboard_rates_of_momentum(sagged_ar
     loads = model.link_loads(x, xd, xdd)
     assert relative_error(loads[0, 0], -specific.sum(axis=1)) < 1e-9
     assert relative_error(loads[0, 1], -np.cross(lever.T, specific.T).sum(axis=0)) < 1e-9
+
+
+def test_link_2_line_loads_in_motion_are_its_points_inertia(sagged_arm):
+    """On link 2 in motion (its frame turning about all three axes), the distributed loads and the
+    tip mass's force of sensors.link_loads are -rhoA R_2^T (a - g) and -M R_2^T (a - g) of the
+    undeformed line's points, the accelerations from second differences of the generated poses."""
+    model, _ = sagged_arm
+    rng = np.random.default_rng(11)
+    x, xd = random_state(model.robot, rng, rate=1.0)
+    xdd = rng.uniform(-2.0, 2.0, model.ndof)
+    link = model.robot.links[1]
+    eta = np.array([0.0, 0.15, link.length])
+    line = np.vstack([eta, np.zeros((2, 3)), np.ones(3)])
+
+    def frame_2(x):
+        return model.frame_poses(x)[0] @ _joint_transform(model.robot.joints[1], x[model.joint_indices[1]])
+
+    def second_difference(h):
+        at = lambda t: (frame_2(x + t * xd + t * t / 2 * xdd) @ line)[:3]
+        return (at(h) - 2 * at(0.0) + at(-h)) / h**2
+
+    h = 1.0e-3
+    accelerations = (4 * second_difference(h / 2) - second_difference(h)) / 3
+    specific = frame_2(x)[:3, :3].T @ (accelerations - np.asarray(model.robot.gravity)[:, None])
+    loads = {L.family: L for L in sensors.link_loads(model, x, xd, xdd) if L.link == 2}
+    rho_a = link.section.mass_per_length
+    for family, row in (("y", 1), ("z", 2)):
+        p0, p1 = loads[family].distributed
+        assert relative_error(p0 + p1 * eta, -rho_a * specific[row]) < 1e-9
+        assert relative_error(loads[family].tip_force, -link.tip_mass * specific[row, -1]) < 1e-9

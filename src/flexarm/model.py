@@ -455,7 +455,7 @@ class Model:
 
     def link_loads(self, x, xd, xdd) -> np.ndarray:
         """The loads on every link at (x, xd, xdd), each in its own frame i (docs/model.md, "Link
-        loads"), shape (n_links, 5, 3):
+        loads"), shape (n_links, 6, 3):
 
         - ``[i, 0]`` the force [N] and ``[i, 1]`` the moment [N m] about link i's deformed tip that the
           outboard material (links i+1.., their motors, the payload) exerts on the tip (zero on the
@@ -463,7 +463,9 @@ class Model:
           their virtual work on each mode's tip displacement and rotation is the mode's generalised
           force exactly;
         - ``[i, 2]`` the acceleration of frame i's origin minus gravity [m/s^2], ``[i, 3]`` frame i's
-          angular velocity [rad/s], ``[i, 4]`` its angular acceleration [rad/s^2].
+          angular velocity [rad/s], ``[i, 4]`` its angular acceleration [rad/s^2], ``[i, 5]`` the
+          acceleration of the undeformed centre line per unit of eta, ``R^T R_ddot e_x`` [1/s^2]
+          (the point eta accelerates by ``[i, 2] + eta [i, 5]`` plus gravity).
 
         Raises
         ------
@@ -477,7 +479,7 @@ class Model:
                              "on the previous link's tip the link loads leave out; give those joints "
                              "rotor_inertia = 0")
         x, xd, xdd = (_as_vector(v, self.ndof, name) for v, name in ((x, "x"), (xd, "xd"), (xdd, "xdd")))
-        out = np.empty((self.n_links, 5, 3))
+        out = np.empty((self.n_links, 6, 3))
         self.c_symbol("link_loads")(self._ptr(x), self._ptr(xd), self._ptr(xdd), self._p_ptr, self._ptr(out))
         return out
 

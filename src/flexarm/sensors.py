@@ -253,9 +253,10 @@ def link_loads(model, x, xd, xdd) -> tuple[LinkLoads, ...]:
     histories along a trajectory.
 
     For link i, in frame i (a0 - g, omega, alpha of the frame's origin, F and M of the outboard
-    material on the tip): the undeformed line's point eta accelerates by
-    ``a0 + alpha x eta e_x + omega x (omega x eta e_x)``, so per length ``p_y = -rhoA ((a0 - g)_y +
-    (alpha_z + omega_x omega_y) eta)``, ``p_z = -rhoA ((a0 - g)_z + (omega_z omega_x - alpha_y) eta)``;
+    material on the tip): the undeformed line's point eta accelerates by ``a0 + a' eta`` (a' =
+    ``R^T R_ddot e_x``, which is ``alpha x e_x + omega x (omega x e_x)`` for an orthogonal R), so per
+    length ``p_y = -rhoA ((a0 - g)_y + a'_y eta)`` (``a'_y = alpha_z + omega_x omega_y``),
+    ``p_z = -rhoA ((a0 - g)_z + a'_z eta)`` (``a'_z = omega_z omega_x - alpha_y``);
     the tip force is F plus the same of the link's own tip mass at eta = l; the moments conjugate to
     Psi (about z_i for y, -y_i for z) are M_z, -M_y, and, with rotary_inertia "absolute", minus the
     Euler moments ``J alpha + omega x J omega`` of the sections (per length) and of the tip inertia.
@@ -274,14 +275,14 @@ def link_loads(model, x, xd, xdd) -> tuple[LinkLoads, ...]:
         raise ValueError(f"link_loads: x, xd, xdd must have one shape, (ndof,) or (N, ndof); got {x.shape}, "
                          f"{xd.shape}, {xdd.shape}")
     loads = (model.link_loads(x, xd, xdd) if x.ndim == 1 else
-             np.array([model.link_loads(*sample) for sample in zip(x, xd, xdd)]).reshape(-1, model.n_links, 5, 3))
+             np.array([model.link_loads(*sample) for sample in zip(x, xd, xdd)]).reshape(-1, model.n_links, 6, 3))
     absolute, out = model.robot.rotary_inertia == "absolute", []
     for i, link in enumerate(model.robot.links, start=1):
-        force, moment, a0, w, alpha = np.moveaxis(loads[..., i - 1, :, :], -2, 0)
+        force, moment, a0, w, alpha, line = np.moveaxis(loads[..., i - 1, :, :], -2, 0)
         rho_a, M, l = link.section.mass_per_length, link.tip_mass, link.length
         J, J_tip = np.asarray(link.section.rotary_inertia), np.asarray(link.tip_inertia)
         euler = partial(_euler_moment, w=w if absolute else 0.0 * w, alpha=alpha if absolute else 0.0 * alpha)
-        sway_y, sway_z = alpha[..., 2] + w[..., 0] * w[..., 1], w[..., 2] * w[..., 0] - alpha[..., 1]
+        sway_y, sway_z = line[..., 1], line[..., 2]
         if link.modes.y:
             out.append(LinkLoads(i, "y", tip_force=force[..., 1] - M * (a0[..., 1] + sway_y * l),
                                  tip_moment=moment[..., 2] - euler(J_tip)[..., 2],
