@@ -37,6 +37,7 @@ OUTPUT_DECLARATIONS = {"dynamics": "double *restrict I, double *restrict Re",
                        "tip_accelerations": "double *restrict tip_accelerations",
                        "angular_accelerations": "double *restrict angular_accelerations",
                        "point_kinematics": "double *restrict point_kinematics",
+                       "link_loads": "double *restrict link_loads",
                        "linearise": "double *restrict drdx, double *restrict drdxd"}
 
 
@@ -208,7 +209,10 @@ def layout_comment(meta: dict, linearise: bool = False) -> str:
              "a - g (tip frame) [m/s^2]",
              f" * angular_accelerations [{meta['n_links']}*3]: per tip frame, base frame: alpha [rad/s^2]",
              f" * point_kinematics [{meta['n_links']}*24]: per link, of the point of pt: position, v, a, a - g, "
-             "a - g (section frame), omega, omega (section frame), alpha (generator/kinematics.py)"]
+             "a - g (section frame), omega, omega (section frame), alpha (generator/kinematics.py)",
+             f" * link_loads [{meta['n_links']}*18]: per link, its frame: the outboard's force [N] and moment "
+             "[N m] on its tip, a - g of its origin [m/s^2], omega [rad/s], alpha [rad/s^2], "
+             "the line's acceleration per eta [1/s^2]"]
     if linearise:
         lines.append(f" * dxdd_dx, dxdd_dxd [{meta['ndof']}*{meta['ndof']}], dxdd_dtau [{meta['ndof']}*"
                      f"{meta['n_links']}]: Jacobians of xdd, row-major")

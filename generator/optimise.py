@@ -32,6 +32,8 @@ ROUTINES = {
     "tip_accelerations": (("x", "xd", "xdd", "p"), ("tip_accelerations",)),
     "angular_accelerations": (("x", "xd", "xdd", "p"), ("angular_accelerations",)),
     "point_kinematics": (("x", "xd", "xdd", "p", "pt"), ("point_kinematics",)),
+    # from the link-loads derivation (.link_loads): the loads on every link, from the recursion
+    "link_loads": (("x", "xd", "xdd", "p"), ("link_loads",)),
     # the articulated solve's quantities (.chain) with Re, for accel of a long chain
     "chain": (("x", "xd", "tau", "p"), ("S", "Re")),
     # from the Jacobian derivation (.jacobian): d(I xdd - Re)/dx and /dxd, row-major

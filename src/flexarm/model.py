@@ -479,6 +479,36 @@ class Model:
             raise ValueError(f"{where} needs either tau or xdd (exactly one of them)")
         return x, xd, self.accel(x, xd, tau) if xdd is None else _as_vector(xdd, self.ndof, "xdd")
 
+    def link_loads(self, x, xd, xdd) -> np.ndarray:
+        """The loads on every link at (x, xd, xdd), each in its own frame i (docs/model.md, "Link
+        loads"), shape (n_links, 6, 3):
+
+        - ``[i, 0]`` the force [N] and ``[i, 1]`` the moment [N m] about link i's deformed tip that the
+          outboard material (links i+1.., their motors, the payload) exerts on the tip (zero on the
+          last link, whose payload is its own tip mass); the lever arms in the tip frame, so that
+          their virtual work on each mode's tip displacement and rotation is the mode's generalised
+          force exactly;
+        - ``[i, 2]`` the acceleration of frame i's origin minus gravity [m/s^2], ``[i, 3]`` frame i's
+          angular velocity [rad/s], ``[i, 4]`` its angular acceleration [rad/s^2], ``[i, 5]`` the
+          acceleration of the undeformed centre line per unit of eta, ``R^T R_ddot e_x`` [1/s^2]
+          (the point eta accelerates by ``[i, 2] + eta [i, 5]`` plus gravity).
+
+        Raises
+        ------
+        ValueError
+            When a joint beyond the first has a rotor (``rotor_inertia``): its reaction on the
+            previous link's tip is not in the loads.
+        """
+        spinning = [k + 1 for k, joint in enumerate(self.robot.joints) if k > 0 and joint.has_rotor]
+        if spinning:
+            raise ValueError(f"link_loads: joints {spinning} have a rotor (rotor_inertia > 0), whose reaction "
+                             "on the previous link's tip the link loads leave out; give those joints "
+                             "rotor_inertia = 0")
+        x, xd, xdd = (_as_vector(v, self.ndof, name) for v, name in ((x, "x"), (xd, "xd"), (xdd, "xdd")))
+        out = np.empty((self.n_links, 6, 3))
+        self.c_symbol("link_loads")(self._ptr(x), self._ptr(xd), self._ptr(xdd), self._p_ptr, self._ptr(out))
+        return out
+
     def __repr__(self) -> str:
         return (f"<flexarm.Model {self.robot.name!r}: {self.n_links} links, ndof {self.ndof} "
                 f"({', '.join(self.coordinates)}), built in {self.info.directory}>")

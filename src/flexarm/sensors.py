@@ -25,7 +25,8 @@ the gauge's family with amplitudes delta_k:
 
 Static correction (docs/model.md, "Strain gauges"): the modal bending strain converges slowly (N^-2,
 worst at the free tip). Given the loads on a link (:class:`LinkLoads`; :func:`first_link_loads` for
-link 1's gravity and hub motion), :meth:`StrainGauges.strain` adds the exact static beam's strain of
+link 1's gravity and hub motion, :func:`link_loads` for every link's from the model's generated
+link loads), :meth:`StrainGauges.strain` adds the exact static beam's strain of
 the loads minus the truncated modes' static strain (the mode-acceleration method): exact in statics
 with any number of modes, and in motion the modes carry only the response to the inertia forces.
 
@@ -37,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 from numbers import Real
 
 import numpy as np
@@ -224,8 +226,7 @@ def first_link_loads(robot: Robot, q, qdd) -> tuple[LinkLoads, ...]:
     ``p_z = rhoA g_1z`` and the sections' moment ``-J_zz qdd`` (family y); at the tip the tip mass's
     ``M (g_1y - qdd l)``, ``M g_1z`` and ``-J_tip,zz qdd``. (The centripetal part is axial, so qd does
     not enter; the centrifugal force of the bent link is an inertia force of its elastic motion.) These
-    are all the loads on a one-link arm; on a longer arm add the tip force and moment of the
-    outboard links as another LinkLoads on link 1 (loads add).
+    are all the loads on a one-link arm; :func:`link_loads` gives every link's on a longer arm.
     """
     robot = require_robot(robot, "first_link_loads()")
     q, qdd = np.asarray(q, dtype=float), np.asarray(qdd, dtype=float)
@@ -244,6 +245,60 @@ def first_link_loads(robot: Robot, q, qdd) -> tuple[LinkLoads, ...]:
     if link.modes.z:
         loads.append(LinkLoads(1, "z", tip_force=M * g_z, distributed=(rho_a * g_z,)))
     return tuple(loads)
+
+
+def link_loads(model, x, xd, xdd) -> tuple[LinkLoads, ...]:
+    """The loads on every link, one :class:`LinkLoads` per link and bending family with modes, from
+    the model's generated link loads (:meth:`flexarm.Model.link_loads`): numbers at one state, or
+    histories along a trajectory.
+
+    For link i, in frame i (a0 - g, omega, alpha of the frame's origin, F and M of the outboard
+    material on the tip): the undeformed line's point eta accelerates by ``a0 + a' eta`` (a' =
+    ``R^T R_ddot e_x``, which is ``alpha x e_x + omega x (omega x e_x)`` for an orthogonal R), so per
+    length ``p_y = -rhoA ((a0 - g)_y + a'_y eta)`` (``a'_y = alpha_z + omega_x omega_y``),
+    ``p_z = -rhoA ((a0 - g)_z + a'_z eta)`` (``a'_z = omega_z omega_x - alpha_y``);
+    the tip force is F plus the same of the link's own tip mass at eta = l; the moments conjugate to
+    Psi (about z_i for y, -y_i for z) are M_z, -M_y, and, with rotary_inertia "absolute", minus the
+    Euler moments ``J alpha + omega x J omega`` of the sections (per length) and of the tip inertia.
+    :func:`first_link_loads` is the case of link 1 turning about z_1 (loads of the elastic motion's
+    inertia are left to the modes, as there).
+
+    Parameters
+    ----------
+    model : flexarm.Model
+    x, xd, xdd : array-like, shape (ndof,) or (N, ndof)
+        The state and its accelerations (``model.accel(x, xd, tau)``, or zeros in a static
+        equilibrium), one row per sample for a history (e.g. a SimulationResult's x, xd).
+    """
+    x, xd, xdd = (np.asarray(v, dtype=float) for v in (x, xd, xdd))
+    if x.ndim not in (1, 2) or not x.shape == xd.shape == xdd.shape:
+        raise ValueError(f"link_loads: x, xd, xdd must have one shape, (ndof,) or (N, ndof); got {x.shape}, "
+                         f"{xd.shape}, {xdd.shape}")
+    loads = (model.link_loads(x, xd, xdd) if x.ndim == 1 else
+             np.array([model.link_loads(*sample) for sample in zip(x, xd, xdd)]).reshape(-1, model.n_links, 6, 3))
+    absolute, out = model.robot.rotary_inertia == "absolute", []
+    for i, link in enumerate(model.robot.links, start=1):
+        force, moment, a0, w, alpha, line = np.moveaxis(loads[..., i - 1, :, :], -2, 0)
+        rho_a, M, l = link.section.mass_per_length, link.tip_mass, link.length
+        J, J_tip = np.asarray(link.section.rotary_inertia), np.asarray(link.tip_inertia)
+        euler = partial(_euler_moment, w=w if absolute else 0.0 * w, alpha=alpha if absolute else 0.0 * alpha)
+        sway_y, sway_z = line[..., 1], line[..., 2]
+        if link.modes.y:
+            out.append(LinkLoads(i, "y", tip_force=force[..., 1] - M * (a0[..., 1] + sway_y * l),
+                                 tip_moment=moment[..., 2] - euler(J_tip)[..., 2],
+                                 distributed=(-rho_a * a0[..., 1], -rho_a * sway_y),
+                                 distributed_moment=(-euler(J)[..., 2],)))
+        if link.modes.z:
+            out.append(LinkLoads(i, "z", tip_force=force[..., 2] - M * (a0[..., 2] + sway_z * l),
+                                 tip_moment=-moment[..., 1] + euler(J_tip)[..., 1],
+                                 distributed=(-rho_a * a0[..., 2], -rho_a * sway_z),
+                                 distributed_moment=(euler(J)[..., 1],)))
+    return tuple(out)
+
+
+def _euler_moment(inertia, w, alpha) -> np.ndarray:
+    """J alpha + omega x J omega of a diagonal inertia J (its diagonal ``inertia``)."""
+    return inertia * alpha + np.cross(w, inertia * w)
 
 
 def _numeric(value) -> bool:
