@@ -139,7 +139,7 @@ def print_routine(prefix: str, routine: Routine, statements_per_part: int):
     for number, chunk in enumerate(chunks):
         signature = _signature(prefix, routine, f"_part{number}")
         body = "\n".join(_part_lines(chunk, slots, printer))
-        parts.append((public_declaration(signature), f"{signature}\n{{\n{body}\n}}\n"))
+        parts.append((public_declaration(signature), f"{prefix}CLONES\n{signature}\n{{\n{body}\n}}\n"))
         calls.append(f"    {prefix}gen_{routine.name}_part{number}({', '.join(call_args)});")
     work = max(len(slots), 1)
     main = (f"{_signature(prefix, routine)}\n{{\n    double w[{work}];\n" + "\n".join(calls) + "\n}\n")

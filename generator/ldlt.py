@@ -38,7 +38,7 @@ def straight_line(prefix: str, ndof: int) -> str:
     Column j: D_j = I_jj - sum_k L_jk (L_jk D_k); for i > j, u_ij = L_ij D_j = I_ij - sum_k L_ik (L_jk
     D_k) and L_ij = u_ij / D_j.
     """
-    lines = [_FACTOR_DOC + f"int {prefix}ldlt_factor(double *restrict L)", "{"]
+    lines = [_FACTOR_DOC + f"{prefix}CLONES", f"int {prefix}ldlt_factor(double *restrict L)", "{"]
     for j in range(ndof):
         pivot = _difference(f"L[{_packed(j, j)}]", ((f"l{j}_{k}", f"u{j}_{k}") for k in range(j)))
         lines += [f"    const double d{j} = {pivot};",
@@ -49,7 +49,8 @@ def straight_line(prefix: str, ndof: int) -> str:
             lines += [f"    const double u{i}_{j} = {scaled};", f"    const double l{i}_{j} = u{i}_{j} * r{j};",
                       f"    L[{_packed(i, j)}] = l{i}_{j};"]
     lines += ["    return 0;", "}", "", _SUBSTITUTE_DOC.format(prefix=prefix)
-              + f"void {prefix}ldlt_substitute(const double *restrict L, double *restrict b)", "{"]
+              + f"{prefix}CLONES", f"void {prefix}ldlt_substitute(const double *restrict L, double *restrict b)",
+              "{"]
     for i in range(ndof):
         lines.append(f"    const double y{i} = "
                      + _difference(f"b[{i}]", ((f"L[{_packed(i, k)}]", f"y{k}") for k in range(i))) + ";")
@@ -62,8 +63,10 @@ def straight_line(prefix: str, ndof: int) -> str:
 
 def ldlt_source(prefix: str, ndof: int) -> str:
     """C definitions of ``{prefix}ldlt_factor`` and ``{prefix}ldlt_substitute`` for `ndof` coordinates
-    (the file defines ``PACKED`` and ``NDOF``)."""
+    (the file defines ``PACKED`` and ``NDOF``; the model's header ``{prefix}CLONES``, the AVX2 copies,
+    which the code compiled on its own goes without)."""
+    fallback = f"#ifndef {prefix}CLONES\n#define {prefix}CLONES\n#endif\n"
     if ndof <= STRAIGHT_LINE_MAX:
-        return straight_line(prefix, ndof)
+        return fallback + straight_line(prefix, ndof)
     loops = resources.files("flexarm.templates").joinpath("ldlt_loops.c.tmpl").read_text()
-    return Template(loops).substitute(prefix=prefix)
+    return fallback + Template(loops).substitute(prefix=prefix)
