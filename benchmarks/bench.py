@@ -549,14 +549,31 @@ def simulation_targets(simulation: dict) -> list[dict]:
     cores, speedup, wall = batch["cores"], batch["speedup"], batch["seconds"]
     return [target("1.2 s manoeuvre, compiled: < 5 ms", f"{compiled * 1e3:.2f} ms", compiled / 5e-3,
                    "measured / 5 ms", compiled < 5e-3),
-            target("1.2 s manoeuvre, compiled: >= 20x faster than solve_ivp (DOP853)",
+            target("1.2 s manoeuvre, compiled: >= 20x faster than solve_ivp (DOP853), wall time (issue 5)",
                    f"scipy {scipy_s * 1e3:.1f} ms, compiled {compiled * 1e3:.2f} ms", scipy_s / compiled,
                    "scipy / compiled", scipy_s / compiled >= 20),
+            *manoeuvre_100x_targets(rows),
             target(f"batch of {batch['runs']} runs scales with the cores (speed-up >= 0.8 x {cores})",
                    f"1 thread {wall[1]:.2f} s, {cores} threads {wall[cores]:.2f} s (the machine's own speed-up "
                    f"for sha256 right after: {batch['machine_speedup']:.2f})", speedup,
                    f"1 thread / {cores} threads", speedup >= 0.8 * cores),
             ensemble_target(simulation["ensemble"])]
+
+
+def manoeuvre_100x_targets(rows: dict) -> list[dict]:
+    """Issue 15: the compiled manoeuvre >= 100x solve_ivp's DOP853 driving the same compiled model, in
+    CPU time (the wall time of a 15 ms run on a shared machine is mostly other processes' turns): at
+    the same rtol, and at equal error (the compiled DOP853 at the loosest rtol within scipy's error)."""
+    scipy_row, found = rows["scipy DOP853"], []
+    for name, label in (("compiled DOP853", "same rtol 1e-8"), ("compiled DOP853 at scipy's error", "equal error")):
+        row = rows[name]
+        ratio = scipy_row["median_cpu_s"] / row["median_cpu_s"]
+        found.append(target(f"1.2 s manoeuvre, compiled: >= 100x faster than solve_ivp (DOP853) on the same "
+                            f"compiled model, CPU time, {label} (issue 15)",
+                            f"scipy {scipy_row['median_cpu_s'] * 1e3:.0f} ms (error {scipy_row['max_relative_error']:.1e}), "
+                            f"compiled {row['median_cpu_s'] * 1e3:.2f} ms at rtol {row['rtol']:.1e} (error "
+                            f"{row['max_relative_error']:.1e})", ratio, "scipy / compiled (CPU)", ratio >= 100))
+    return found
 
 
 def ensemble_target(lanes: dict) -> dict:
@@ -649,12 +666,15 @@ def evaluation_markdown(evaluation: dict) -> str:
 def simulation_markdown(simulation: dict) -> str:
     rows, batch, exu = simulation["manoeuvre"], simulation["batch"], simulation["exudyn"]
     compiled = rows["compiled DOP853"]["median_s"]
+    compiled_cpu = rows["compiled DOP853"]["median_cpu_s"]
     body = [[name, f"{r['median_s'] * 1e3:.2f}", f"{r['median_s'] / compiled:.1f}",
+             f"{r['median_cpu_s'] * 1e3:.2f}", f"{r['median_cpu_s'] / compiled_cpu:.1f}", f"{r['rtol']:.1e}",
              f"{r['max_relative_error']:.1e}", r["steps"], "" if r["rejected"] is None else r["rejected"],
              r["accelerations"]] for name, r in rows.items()]
     body[0][0] = "compiled DOP853, PI step control (= flexarm.simulate(integrator=\"compiled\"))"
     body += exudyn_table_rows(exu, compiled)
-    text = table(["simulation of 1.2 s", "median ms", "× compiled", "max rel. error vs DOP853 rtol 1e-12",
+    text = table(["simulation of 1.2 s", "median ms", "× compiled", "median CPU ms", "× compiled (CPU)", "rtol",
+                  "max rel. error vs DOP853 rtol 1e-12",
                   "steps", "rejected", "accelerations"], body) + \
         "\n\nThe flexarm runs take turns (one of each per round, medians over the rounds). " + exudyn_note(exu)
     load, cores = ", ".join(f"{v:.2f}" for v in batch["load_average"]), batch["cores"]
@@ -671,12 +691,12 @@ def simulation_markdown(simulation: dict) -> str:
 def exudyn_table_rows(exu: dict, compiled: float) -> list[list]:
     """The manoeuvre table's rows of the Exudyn comparison: flexarm's comparable model, Exudyn."""
     if exu["status"] != "run":
-        return [["Exudyn", "", "", "", "", "", "not run (see below)"]]
+        return [["Exudyn", "", "", "", "", "", "", "", "", "not run (see below)"]]
     ours, theirs = exu["comparable_compiled_median_s"], exu["exudyn_median_s"]
     return [[f"compiled, {exu['comparable_model']} (Exudyn's comparable arm)", f"{ours * 1e3:.2f}",
-             f"{ours / compiled:.1f}", "", "", "", ""],
+             f"{ours / compiled:.1f}", "", "", "", "", "", "", ""],
             [f"Exudyn {exu['n_elements']} Cable2D/link, generalised-α h = {exu['step']:g} s (SolveDynamic)",
-             f"{theirs * 1e3:.2f}", f"{theirs / compiled:.1f}", "", "", "", ""]]
+             f"{theirs * 1e3:.2f}", f"{theirs / compiled:.1f}", "", "", "", "", "", "", ""]]
 
 
 def exudyn_note(exu: dict) -> str:

@@ -2,12 +2,13 @@
 
 1. The default arm under the smoothed bang–bang torques (peaks 0.5 and 0.1 N m, switch times
    (0.25, 0.5) and (0.3, 0.6) s, ramps of 0.01 s) over 1.2 s at rtol 1e-8, atol 1e-10, 200 Hz output:
-   median wall times (the runs take turns) of the compiled DOP853 (the default, PI step-size
+   median wall and CPU times (the runs take turns) of the compiled DOP853 (the default, PI step-size
    control), DOP853 with scipy's step-size control, and DOPRI5 against :func:`flexarm.simulate` driving the same compiled model
    through scipy (DOP853, the same pair as the compiled DOP853, and RK45, the same as DOPRI5), with
    each one's largest error against a DOP853 run at rtol 1e-12, its steps, rejected steps (scipy
    does not report them) and accelerations (``result.stats``); and the compiled DOP853 of the model
-   built with -march=native (``gen-arm --native``).
+   built with -march=native (``gen-arm --native``); and the compiled DOP853 at the loosest rtol whose
+   error stays within scipy DOP853's (work precision: time at equal error).
 2. A batch of runs (compiled DOP853) with the motor mass (link 1's tip mass) spread uniformly over
    ±20 %, on 1 thread and on every core: wall times and the speed-up.
 3. Position control (issue 11): the README's PD move (0 -> 30 deg on both joints in 1 s, quintic,
@@ -64,7 +65,11 @@ def max_relative_error(result, ref) -> float:
 
 def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5, native=None) -> dict:
     """Timings, errors and solver statistics of the 1.2 s manoeuvre under `torque` (a TorqueTable);
-    `native`: the same model compiled with -march=native, for one more row."""
+    `native`: the same model compiled with -march=native, for one more row. Each row holds the median
+    wall time and the median CPU time of this process (``median_cpu_s``): on a shared machine the
+    wall time of a 15 ms run is mostly other processes' turns, its CPU time is not. The row
+    "compiled DOP853 at scipy's error" runs at the loosest rtol (:func:`equal_error_rtol`) whose error
+    is no larger than scipy DOP853's at rtol 1e-8: the work-precision comparison."""
     ref = flexarm.simulate(model, torque, T_FINAL, method="DOP853", rtol=1e-12, atol=1e-14)
     compiled = {"compiled DOP853": (model, dict(method="dop853")),
                 "compiled DOP853, scipy's step control": (model, dict(method="dop853", step_control="scipy")),
@@ -76,30 +81,51 @@ def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5, native=N
     for name in ("DOP853", "RK45"):
         runs[f"scipy {name}"] = lambda n=name: flexarm.simulate(model, torque, T_FINAL, method=n, rtol=RTOL,
                                                                 atol=ATOL)
-    medians = interleaved_medians({name: (run, repeat if name.startswith("compiled") else scipy_repeat, 1)
-                                   for name, run in runs.items()})
+    results = {name: run() for name, run in runs.items()}
+    rtol = equal_error_rtol(model, torque, ref, max_relative_error(results["scipy DOP853"], ref))
+    name = "compiled DOP853 at scipy's error"
+    runs[name] = lambda: simulate_compiled(model, torque, T_FINAL, rtol=rtol, atol=rtol * ATOL / RTOL)
+    results[name] = runs[name]()
+    medians, cpu = interleaved_medians({name: (run, repeat if name.startswith("compiled") else scipy_repeat, 1)
+                                        for name, run in runs.items()}, cpu=True)
     rows = {}
-    for name, run in runs.items():
-        result = run()
-        rows[name] = {"median_s": medians[name], "max_relative_error": max_relative_error(result, ref),
-                      "steps": result.stats.steps, "rejected": result.stats.rejected,
-                      "accelerations": result.stats.accelerations}
+    for name, result in results.items():
+        rows[name] = {"median_s": medians[name], "median_cpu_s": cpu[name],
+                      "max_relative_error": max_relative_error(result, ref), "steps": result.stats.steps,
+                      "rejected": result.stats.rejected, "accelerations": result.stats.accelerations,
+                      "rtol": rtol if name == "compiled DOP853 at scipy's error" else RTOL}
     return rows
 
 
-def interleaved_medians(runs: dict) -> dict:
+def equal_error_rtol(model, torque, ref, error: float) -> float:
+    """The loosest rtol (atol = rtol / 100, as RTOL and ATOL) of the compiled DOP853 on a grid of ten
+    per decade from RTOL up, below the first whose largest error against `ref` exceeds `error`."""
+    chosen = RTOL
+    for rtol in RTOL * np.logspace(0.1, 3.0, 30):
+        result = simulate_compiled(model, torque, T_FINAL, rtol=rtol, atol=rtol * ATOL / RTOL)
+        if max_relative_error(result, ref) > error:
+            break
+        chosen = float(rtol)
+    return chosen
+
+
+def interleaved_medians(runs: dict, cpu: bool = False):
     """Median seconds per call of each ``name: (function, repeat, calls per timed run)``, the timed runs
     taking turns (one of each per round, while its repeats last), so that load from other processes
-    on a shared machine falls on all of them alike."""
+    on a shared machine falls on all of them alike. `cpu`: also the medians of this process's CPU time
+    (every thread's, so a library's helper threads count against the run that woke them): (wall, cpu)."""
     samples = {name: [] for name in runs}
+    cpu_samples = {name: [] for name in runs}
     for round_number in range(max(repeat for _, repeat, _ in runs.values())):
         for name, (function, repeat, number) in runs.items():
             if round_number < repeat:
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.process_time()
                 for _ in range(number):
                     function()
                 samples[name].append((time.perf_counter() - start) / number)
-    return {name: statistics.median(values) for name, values in samples.items()}
+                cpu_samples[name].append((time.process_time() - start_cpu) / number)
+    wall = {name: statistics.median(values) for name, values in samples.items()}
+    return (wall, {name: statistics.median(values) for name, values in cpu_samples.items()}) if cpu else wall
 
 
 def batch(model, runs: int, torque=TORQUE) -> dict:
@@ -215,11 +241,13 @@ def machine() -> dict:
 
 def markdown(rows: dict, batch_row: dict, accel_s: float) -> str:
     compiled = rows["compiled DOP853"]["median_s"]
-    lines = ["| integrator | median ms | × compiled | max rel. error | steps | rejected | accelerations |",
-             "|---|---|---|---|---|---|---|"]
+    compiled_cpu = rows["compiled DOP853"]["median_cpu_s"]
+    lines = ["| integrator | rtol | median ms | × compiled | median CPU ms | × compiled (CPU) | max rel. error "
+             "| steps | rejected | accelerations |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name, row in rows.items():
         rejected = "" if row["rejected"] is None else row["rejected"]
-        lines.append(f"| {name} | {row['median_s'] * 1e3:.1f} | {row['median_s'] / compiled:.1f} "
+        lines.append(f"| {name} | {row['rtol']:.1e} | {row['median_s'] * 1e3:.1f} | {row['median_s'] / compiled:.1f} "
+                     f"| {row['median_cpu_s'] * 1e3:.1f} | {row['median_cpu_s'] / compiled_cpu:.1f} "
                      f"| {row['max_relative_error']:.1e} | {row['steps']} | {rejected} | {row['accelerations']} |")
     lines.append(f"\nC acceleration: {accel_s * 1e6:.2f} µs per state.")
     seconds = batch_row["seconds"]
