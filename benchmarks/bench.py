@@ -563,14 +563,19 @@ def simulation_targets(simulation: dict) -> list[dict]:
 def manoeuvre_100x_targets(rows: dict) -> list[dict]:
     """Issue 15: the compiled manoeuvre >= 100x solve_ivp's DOP853 driving the same compiled model, in
     CPU time (the wall time of a 15 ms run on a shared machine is mostly other processes' turns): at
-    the same rtol, and at equal error (the compiled DOP853 at the loosest rtol within scipy's error)."""
-    scipy_row, found = rows["scipy DOP853"], []
-    for name, label in (("compiled DOP853", "same rtol 1e-8"), ("compiled DOP853 at scipy's error", "equal error")):
-        row = rows[name]
+    the same rtol, and at equal error both ways (the compiled DOP853 at the loosest rtol within
+    scipy's error; scipy at the rtol it needs to come within the compiled error)."""
+    found = []
+    for scipy_name, name, label in (("scipy DOP853", "compiled DOP853", "same rtol 1e-8"),
+                                    ("scipy DOP853", "compiled DOP853 at scipy's error", "at scipy's error"),
+                                    ("scipy DOP853 at the compiled error", "compiled DOP853",
+                                     "at the compiled error")):
+        scipy_row, row = rows[scipy_name], rows[name]
         ratio = scipy_row["median_cpu_s"] / row["median_cpu_s"]
         found.append(target(f"1.2 s manoeuvre, compiled: >= 100x faster than solve_ivp (DOP853) on the same "
                             f"compiled model, CPU time, {label} (issue 15)",
-                            f"scipy {scipy_row['median_cpu_s'] * 1e3:.0f} ms (error {scipy_row['max_relative_error']:.1e}), "
+                            f"scipy {scipy_row['median_cpu_s'] * 1e3:.0f} ms at rtol {scipy_row['rtol']:.1e} (error "
+                            f"{scipy_row['max_relative_error']:.1e}), "
                             f"compiled {row['median_cpu_s'] * 1e3:.2f} ms at rtol {row['rtol']:.1e} (error "
                             f"{row['max_relative_error']:.1e})", ratio, "scipy / compiled (CPU)", ratio >= 100))
     return found

@@ -7,8 +7,9 @@
    through scipy (DOP853, the same pair as the compiled DOP853, and RK45, the same as DOPRI5), with
    each one's largest error against a DOP853 run at rtol 1e-12, its steps, rejected steps (scipy
    does not report them) and accelerations (``result.stats``); and the compiled DOP853 of the model
-   built with -march=native (``gen-arm --native``); and the compiled DOP853 at the loosest rtol whose
-   error stays within scipy DOP853's (work precision: time at equal error).
+   built with -march=native (``gen-arm --native``); and, work precision (time at equal error), the
+   compiled DOP853 at the loosest rtol whose error stays within scipy DOP853's, and scipy DOP853 at
+   the rtol it needs to come within the compiled DOP853's error.
 2. A batch of runs (compiled DOP853) with the motor mass (link 1's tip mass) spread uniformly over
    ±20 %, on 1 thread and on every core: wall times and the speed-up.
 3. Position control (issue 11): the README's PD move (0 -> 30 deg on both joints in 1 s, quintic,
@@ -69,7 +70,9 @@ def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5, native=N
     wall time and the median CPU time of this process (``median_cpu_s``): on a shared machine the
     wall time of a 15 ms run is mostly other processes' turns, its CPU time is not. The row
     "compiled DOP853 at scipy's error" runs at the loosest rtol (:func:`equal_error_rtol`) whose error
-    is no larger than scipy DOP853's at rtol 1e-8: the work-precision comparison."""
+    is no larger than scipy DOP853's at rtol 1e-8, and "scipy DOP853 at the compiled error" at the
+    rtol (:func:`tightest_rtol_needed`) that brings scipy within the compiled DOP853's error: the
+    work-precision comparisons."""
     ref = flexarm.simulate(model, torque, T_FINAL, method="DOP853", rtol=1e-12, atol=1e-14)
     compiled = {"compiled DOP853": (model, dict(method="dop853")),
                 "compiled DOP853, scipy's step control": (model, dict(method="dop853", step_control="scipy")),
@@ -82,10 +85,17 @@ def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5, native=N
         runs[f"scipy {name}"] = lambda n=name: flexarm.simulate(model, torque, T_FINAL, method=n, rtol=RTOL,
                                                                 atol=ATOL)
     results = {name: run() for name, run in runs.items()}
-    rtol = equal_error_rtol(model, torque, ref, max_relative_error(results["scipy DOP853"], ref))
-    name = "compiled DOP853 at scipy's error"
-    runs[name] = lambda: simulate_compiled(model, torque, T_FINAL, rtol=rtol, atol=rtol * ATOL / RTOL)
-    results[name] = runs[name]()
+    rtols = dict.fromkeys(runs, RTOL)
+    compiled_at = lambda rtol: simulate_compiled(model, torque, T_FINAL, rtol=rtol, atol=rtol * ATOL / RTOL)
+    scipy_at = lambda rtol: flexarm.simulate(model, torque, T_FINAL, method="DOP853", rtol=rtol,
+                                             atol=rtol * ATOL / RTOL)
+    for name, run_at, rtol in (
+            ("compiled DOP853 at scipy's error", compiled_at,
+             loosest_rtol_within(compiled_at, ref, max_relative_error(results["scipy DOP853"], ref))),
+            ("scipy DOP853 at the compiled error", scipy_at,
+             tightest_rtol_needed(scipy_at, ref, max_relative_error(results["compiled DOP853"], ref)))):
+        runs[name] = lambda f=run_at, r=rtol: f(r)
+        results[name], rtols[name] = runs[name](), rtol
     medians, cpu = interleaved_medians({name: (run, repeat if name.startswith("compiled") else scipy_repeat, 1)
                                         for name, run in runs.items()}, cpu=True)
     rows = {}
@@ -93,20 +103,28 @@ def manoeuvre(model, repeat: int, torque=TORQUE, scipy_repeat: int = 5, native=N
         rows[name] = {"median_s": medians[name], "median_cpu_s": cpu[name],
                       "max_relative_error": max_relative_error(result, ref), "steps": result.stats.steps,
                       "rejected": result.stats.rejected, "accelerations": result.stats.accelerations,
-                      "rtol": rtol if name == "compiled DOP853 at scipy's error" else RTOL}
+                      "rtol": rtols[name]}
     return rows
 
 
-def equal_error_rtol(model, torque, ref, error: float) -> float:
-    """The loosest rtol (atol = rtol / 100, as RTOL and ATOL) of the compiled DOP853 on a grid of ten
-    per decade from RTOL up, below the first whose largest error against `ref` exceeds `error`."""
+def loosest_rtol_within(run_at, ref, error: float) -> float:
+    """The loosest rtol of `run_at(rtol)` (atol = rtol / 100) on a grid of ten per decade from RTOL up,
+    before the first whose largest error against `ref` exceeds `error`."""
     chosen = RTOL
     for rtol in RTOL * np.logspace(0.1, 3.0, 30):
-        result = simulate_compiled(model, torque, T_FINAL, rtol=rtol, atol=rtol * ATOL / RTOL)
-        if max_relative_error(result, ref) > error:
+        if max_relative_error(run_at(rtol), ref) > error:
             break
         chosen = float(rtol)
     return chosen
+
+
+def tightest_rtol_needed(run_at, ref, error: float) -> float:
+    """The first rtol of `run_at(rtol)` on a grid of five per decade from RTOL down (to 1e-11) whose
+    largest error against `ref` is within `error`."""
+    for rtol in RTOL * np.logspace(0.0, -3.0, 16):
+        if max_relative_error(run_at(rtol), ref) <= error:
+            return float(rtol)
+    return float(rtol)
 
 
 def interleaved_medians(runs: dict, cpu: bool = False):
