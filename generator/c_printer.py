@@ -68,8 +68,37 @@ class _Part:
 
 
 def _split(routine: Routine, size: int) -> list[list]:
-    items = list(routine.statements) + [(None, (out, k, e)) for out, k, e in routine.outputs]
+    items = _demand_order(routine)
     return [items[i:i + size] for i in range(0, len(items), size)] or [[]]
+
+
+def _demand_order(routine: Routine) -> list:
+    """The statements and outputs, each output right after the temporaries it needs that no earlier
+    output needed (depth first, a statement's own needs in the routine's order), the unneeded
+    statements last. The same operations as in the routine's order, so the same results bit for bit,
+    but each temporary lives from shortly before its first use: gcc keeps more of them in registers
+    (the default arm's dynamics, AVX2: 1,845 -> 1,726 instructions, 781 -> 638 stack accesses)."""
+    position = {symbol: k for k, (symbol, _) in enumerate(routine.statements)}
+    needs = {symbol: sorted((s for s in value.free_symbols if s in position), key=position.__getitem__)
+             for symbol, value in routine.statements}
+    items, emitted = [], set()
+
+    def emit(expr):
+        stack = [(None, iter(sorted((s for s in expr.free_symbols if s in position), key=position.__getitem__)))]
+        while stack:
+            symbol, pending = stack[-1]
+            needed = next((s for s in pending if s not in emitted), None)
+            if needed is not None:
+                emitted.add(needed)
+                stack.append((needed, iter(needs[needed])))
+                continue
+            stack.pop()
+            if symbol is not None:
+                items.append((symbol, routine.statements[position[symbol]][1]))
+    for out, k, expr in routine.outputs:
+        emit(expr)
+        items.append((None, (out, k, expr)))
+    return items + [(symbol, value) for symbol, value in routine.statements if symbol not in emitted]
 
 
 def _work_slots(chunks) -> dict:
