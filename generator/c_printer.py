@@ -259,7 +259,7 @@ def accel_source(prefix: str, chain) -> str:
     per_link = {key: ", ".join(str(link[key]) for link in chain.links) for key in chain.links[0]}
     modes = [link["modes"] for link in chain.links]
     solver = _template("chain_solve.c.tmpl").substitute(
-        per_link, prefix=prefix, dim=chain.dim, ncols=len(chain.cols), mmax=max(1, max(modes)),
+        per_link, prefix=prefix, dim=chain.dim, ncols=chain.block, mmax=max(1, max(modes)),
         uniform=modes[0] if len(set(modes)) == 1 else -1)
     return Template(ACCEL_CHAIN).substitute(prefix=prefix, solver=solver, size=max(chain.size, 1))
 

@@ -33,22 +33,52 @@ import sympy as sp
 class ChainLayout:
     """Where the chain quantities sit in the output array S of the ``chain`` routine.
 
-    ``rows``, ``cols``: the entries (r, c) of Xi kept in Phi (k = row position * len(cols) + column
-    position). Per link (0-based), the offsets in S of: Phi of its joint (``phi_q``), Phi of its modes
-    (``phi_d``, mode after mode; -1 for the last link, whose modes move no frame), G (``g``,
-    len(cols)^2, full), Psi (``psi``, mode after mode), C (``c``, modes^2, full) and the rotor
-    diagonals of its joint and motor angle (``joint_rotor``, ``motor_rotor``, -1 when absent);
-    the link's coordinate indices ``joint``, ``motor`` (-1 without one), ``mode0`` and ``modes``.
+    ``rows``, ``cols``: the entries (r, c) of Xi that are structurally non-zero. ``planar``: the
+    arm moves in the x-y plane, and Phi is kept as its DIM = 4 coordinates (a, b, p_x, p_y) of
+    :func:`_planar_basis`, G_h as the full 4x4 Gr_h = P^T Bcal_h P, Psi as P^T Psi; otherwise Phi
+    is the DIM = len(rows) * len(cols) entries (k = row position * len(cols) + column position)
+    and G_h the len(cols)^2 block repeated along Bcal_h's diagonal. Per link (0-based), the
+    offsets in S of: Phi of its joint (``phi_q``), Phi of its modes (``phi_d``, mode after mode;
+    -1 for the last link, whose modes move no frame), G (``g``, block^2, full), Psi (``psi``, mode
+    after mode), C (``c``, modes^2, full) and the rotor diagonals of its joint and motor angle
+    (``joint_rotor``, ``motor_rotor``, -1 when absent); the link's coordinate indices ``joint``,
+    ``motor`` (-1 without one), ``mode0`` and ``modes``.
     """
 
     rows: tuple[int, ...]
     cols: tuple[int, ...]
+    planar: bool
     size: int
     links: tuple[dict, ...]
 
     @property
     def dim(self) -> int:
-        return len(self.rows) * len(self.cols)
+        """Entries of one Phi (and the order of the articulated inertias)."""
+        return 4 if self.planar else len(self.rows) * len(self.cols)
+
+    @property
+    def block(self) -> int:
+        """Order of the blocks G along the diagonal of Bcal (the whole of it when planar)."""
+        return self.dim if self.planar else len(self.cols)
+
+
+PLANAR_SUPPORT = ((0, 1), (0, 1, 3))
+"""Rows and columns of Xi of an arm that moves in the x-y plane (turns about z, in-plane modes)."""
+
+
+def _planar_basis() -> sp.Matrix:
+    """P (6 x 4): Phi = P (a, b, p_x, p_y) for the entries (r, c) of PLANAR_SUPPORT, row by row.
+
+    A planar arm's frames have rotation blocks a 1 + b J (J the quarter turn: turns about z, and
+    the links' in-plane E_i, [[1 - t^2/2, -t], [t, 1 - t^2/2]] with the second-order tip); products,
+    inverses, partials and reflections' conjugates of such blocks are again of that form, so every
+    Xi_s has the block [[a, -b], [b, a]] and 4, not 6, independent entries. The articulated
+    inertias then are 4 x 4 instead of 6 x 6, exactly."""
+    basis = sp.zeros(6, 4)
+    basis[0, 0] = basis[4, 0] = 1      # Xi[0, 0] = Xi[1, 1] = a
+    basis[1, 1], basis[3, 1] = -1, 1   # Xi[0, 1] = -b, Xi[1, 0] = b
+    basis[2, 2] = basis[5, 3] = 1      # Xi[0, 3] = p_x, Xi[1, 3] = p_y
+    return basis
 
 
 def _trace(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
@@ -95,12 +125,18 @@ def chain_outputs(d) -> tuple[list, ChainLayout]:
     rec = d.rec
     xi = _xi(d, rec)
     rows, cols = _support(list(xi.values()))
+    planar = (rows, cols) == PLANAR_SUPPORT
     entries = [(r, c) for r in rows for c in cols]
+    basis = _planar_basis() if planar else sp.eye(len(entries))
+    kept = [next(k for k in range(basis.rows) if basis[k, j] == 1) for j in range(basis.cols)]
     out, links = [], []
 
     def put(values) -> int:
         out.extend(values)
         return len(out) - len(values)
+
+    def phi(s) -> list:
+        return [xi[s.index][entries[k]] for k in kept]
 
     for lk in d.links:
         h, modes = lk.i, len(lk.delta)
@@ -111,15 +147,18 @@ def chain_outputs(d) -> tuple[list, ChainLayout]:
         t = d.T[h]
         layout = {"joint": joint.index, "motor": motor.index if motor else -1,
                   "mode0": mode_coords[0].index if mode_coords else 0, "modes": modes}
-        layout["phi_q"] = put([xi[joint.index][r, c] for r, c in entries])
-        layout["phi_d"] = (put([xi[s.index][r, c] for s in mode_coords for r, c in entries])
-                           if h < d.n and modes else -1)
+        layout["phi_q"] = put(phi(joint))
+        layout["phi_d"] = put([v for s in mode_coords for v in phi(s)]) if h < d.n and modes else -1
         g = rec.matrix(f"Gc{h}_", 2 * t * d.B5[h] * t.T, symmetric=True)
-        layout["g"] = put([g[a, b] for a in cols for b in cols])
+        if planar:
+            bcal = sp.diag(*[g.extract(list(cols), list(cols))] * len(rows))
+            layout["g"] = put(list(basis.T * bcal * basis))
+        else:
+            layout["g"] = put([g[a, b] for a in cols for b in cols])
         psi = []
         for f in range(modes):
             x = t * rec.matrix(f"NT{h}_{f}_", d.N[h][f] * t.T)
-            psi += [2 * x[c, r] for r, c in entries]
+            psi += list(basis.T * sp.Matrix([2 * x[c, r] for r, c in entries]))
         layout["psi"] = put(psi)
         own = {}
         for f in range(modes):
@@ -131,4 +170,4 @@ def chain_outputs(d) -> tuple[list, ChainLayout]:
         layout["joint_rotor"] = put([rotor[(joint.index,) * 2]]) if (joint.index,) * 2 in rotor else -1
         layout["motor_rotor"] = (put([rotor.get((motor.index,) * 2, 0)]) if motor else -1)
         links.append(layout)
-    return out, ChainLayout(rows, cols, len(out), tuple(links))
+    return out, ChainLayout(rows, cols, planar, len(out), tuple(links))

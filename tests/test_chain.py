@@ -93,3 +93,18 @@ def test_long_arms_take_the_articulated_solve():
     long_rotors = replace(long_rotors, joints=tuple(replace(j, rotor_inertia=1e-4, gear_ratio=10.0)
                                                     for j in long_rotors.joints), rotor_model="complete")
     assert not articulated_solve(structure_of(long_rotors))
+
+
+def test_planar_arm_solves_in_four_coordinates_per_frame(paper_arm, articulated, lagrange, rng):
+    """A planar arm (joint 2 turned over by a twist of pi; an axial mode; geometric stiffening, so
+    the second-order tip rotation and the shortening) eliminates with 4 x 4 articulated inertias
+    (generator/chain.py, _planar_basis), held to the Lagrange reference."""
+    from flexarm.robot import Joint, ModeCounts
+    links = (replace(paper_arm.links[0], modes=ModeCounts(y=2, axial=1)),
+             replace(paper_arm.links[1], modes=ModeCounts(y=2)))
+    robot = replace(paper_arm, name="planar_turned_over", joints=(Joint(), Joint(alpha=np.pi)), links=links,
+                    gravity=(0.0, -9.81, 0.0), geometric_stiffening=True)
+    model, reference = articulated(robot), lagrange(robot)
+    source = next(model.info.directory.glob("*_model.c")).read_text()
+    assert "#define DIM 4\n" in source
+    assert_accel_solves(model, reference, robot, rng)
