@@ -4,14 +4,15 @@ For planar arms of 2..10 links with 3 modes (and spatial arms with y and z modes
 the operations by output group (the inertia matrix I alone, the rest of the dynamics routine = Re, the
 articulated solve's quantities S with Re), derive / optimise / print / compile seconds (fresh build
 directories, nothing cached), and the acceleration's cost per state in the C batch, measured in turns
-with the default arm's (medians; the ratio is what to quote on a loaded machine). With ``--ldlt`` each
-arm that gets the articulated solve is also built with the L D L^T of the assembled I (today's path,
-the generator's threshold lowered in this process only) and timed in the same turns. With
+with the default arm's (medians; the ratio is what to quote on a loaded machine). With ``--both`` every
+arm is built with both solves (the articulated elimination and the L D L^T of the assembled I; the
+generator's threshold overridden in this process only) and timed in the same turns: where they
+cross is what ``flexarm.structure.articulated_solve`` encodes. With
 ``--callgrind`` one acceleration is split by instruction counts (valgrind, repeatable under load):
 the generated routine against the solve, for both paths. Exponents are least-squares slopes of
 log(value) against log(links).
 
-Run: ``.venv/bin/python benchmarks/long_arms.py [--links 2 4 6 8 10] [--spatial 2 4] [--ldlt]
+Run: ``.venv/bin/python benchmarks/long_arms.py [--links 2 4 6 8 10] [--spatial 2 4] [--both]
 [--callgrind] [--json out.json]``
 """
 from __future__ import annotations
@@ -33,7 +34,6 @@ import numpy as np
 import flexarm
 import flexarm.structure as structure_module
 from flexarm.arms import default_arm
-from flexarm.build import structure_of
 from generation import machine, random_states
 
 
@@ -44,12 +44,13 @@ def spatial_arm(n_links: int, n_modes: int = 2):
     return replace(robot, name=f"spatial-{n_links}link-{n_modes}yz", joints=joints)
 
 
-def build(robot, directory: Path, articulated: bool = True):
-    """A fresh build of `robot`; ``articulated=False`` forces the L D L^T path (the threshold raised
-    in this process while it builds; the choice is part of the cache key)."""
+def build(robot, directory: Path, solve: str | None = None):
+    """A fresh build of `robot`: the generator's choice of solve, or ``solve="articulated"`` /
+    ``"L D L^T"`` forced (the threshold lowered or raised in this process while it builds; the
+    choice is part of the cache key)."""
     saved = structure_module.ARTICULATED_MIN_NDOF
-    if not articulated:
-        structure_module.ARTICULATED_MIN_NDOF = 1 << 30
+    if solve is not None:
+        structure_module.ARTICULATED_MIN_NDOF = 1 if solve == "articulated" else 1 << 30
     try:
         start = time.perf_counter()
         model = flexarm.build(robot, build_dir=directory)
@@ -181,7 +182,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--links", type=int, nargs="*", default=[2, 4, 6, 8, 10])
     parser.add_argument("--spatial", type=int, nargs="*", default=[2, 4])
-    parser.add_argument("--ldlt", action="store_true", help="also build the L D L^T path of long arms")
+    parser.add_argument("--both", action="store_true",
+                        help="build every arm with both solves (else: the generator's choice)")
     parser.add_argument("--callgrind", action="store_true")
     parser.add_argument("--states", type=int, default=2000)
     parser.add_argument("--rounds", type=int, default=5)
@@ -195,9 +197,9 @@ def main() -> None:
         default, _ = build(default_arm(2, 3), scratch / "default")
         models["default"] = default
         for number, (name, robot) in enumerate(cases):
-            variants = [True] + ([False] if args.ldlt and structure_module.articulated_solve(structure_of(robot)) else [])
-            for articulated in variants:
-                model, seconds = build(robot, scratch / f"{number}-{articulated}", articulated)
+            variants = ["articulated", "L D L^T"] if args.both else [None]
+            for variant, solve in enumerate(variants):
+                model, seconds = build(robot, scratch / f"{number}-{variant}", solve)
                 path = "articulated" if "chain" in routine_ops(model) else "L D L^T"
                 rows.append(case_row(name, model, seconds, path))
                 models[(name, path)] = model

@@ -81,11 +81,6 @@ def _planar_basis() -> sp.Matrix:
     return basis
 
 
-def _trace(a: sp.Matrix, b: sp.Matrix) -> sp.Expr:
-    """Tr(a b^T)."""
-    return sp.Add(*[a[r, c] * b[r, c] for r in range(a.rows) for c in range(a.cols)])
-
-
 def _inverse(rec, name: str, t: sp.Matrix) -> sp.Matrix:
     """T^-1 of an affine 4x4 [R p; 0 1] through the adjugate of R (recorded, one division)."""
     r = t[:3, :3]
@@ -163,8 +158,8 @@ def chain_outputs(d) -> tuple[list, ChainLayout]:
         own = {}
         for f in range(modes):
             for g in range(f, modes):
-                own[(f, g)] = own[(g, f)] = rec.scalar(
-                    f"Cc{h}_{f}_{g}", 2 * _trace(t * lk.c1_full(f, g), t) + 2 * lk.c4(f, g))
+                own[(f, g)] = own[(g, f)] = rec.scalar(   # Tr(T C1 T^T) on the shared T_h^T T_h
+                    f"Cc{h}_{f}_{g}", 2 * d.frame_trace("T", h, lk.c1_full(f, g)) + 2 * lk.c4(f, g))
         layout["c"] = put([own[(f, g)] for f in range(modes) for g in range(modes)])
         rotor = d.rotor_inertia
         layout["joint_rotor"] = put([rotor[(joint.index,) * 2]]) if (joint.index,) * 2 in rotor else -1
