@@ -267,15 +267,41 @@ def c_prefix(model_name: str) -> str:
     return "fa_" + re.sub(r"[^0-9a-zA-Z]+", "_", model_name).strip("_").lower() + "_"
 
 
-ARTICULATED_MIN_NDOF = 17
-"""Smallest number of coordinates whose accel solves by the articulated elimination
+IN_PLANE_FAMILIES = ("y", "axial")
+"""Mode families that keep a link in its x-y plane (bending about z, stretching along x)."""
+
+
+def planar_motion(structure: Structure) -> bool:
+    """Whether the arm moves in the x-y plane: every joint after the first exactly untwisted or
+    turned over (alpha 0 or pi; joint 1's twist only orients gravity) and only in-plane modes. Its
+    articulated solve then works in 4 coordinates per frame partial instead of 12
+    (``generator/chain.py``, ``_planar_basis``)."""
+    return (all(link.twist is not None and link.twist[1] == 0 for link in structure.links[1:])
+            and all(mode.family in IN_PLANE_FAMILIES for link in structure.links for mode in link.modes))
+
+
+ARTICULATED_MIN_NDOF = 12
+"""Smallest number of coordinates of a planar arm whose accel solves by the articulated elimination
 (``generator/chain.py``); below it the straight-line L D L^T of the assembled I is cheaper
-(``benchmarks/long_arms.py``)."""
+(``benchmarks/long_arms.py --both``: planar arms of 3 modes per link, 8 coordinates 0.60 against
+0.42 µs, 12 a tie, 1.04 against 1.09, 16 1.51 against 1.97). A spatial arm, whose frame partials
+have 12 entries instead of 4, needs :data:`SPATIAL_THRESHOLD_FACTOR` times as many."""
+
+SPATIAL_THRESHOLD_FACTOR = 2
+"""How many times the planar threshold's coordinates a spatial arm needs: with 2 y and 2 z modes
+per link the L D L^T still wins at 20 coordinates (4.28 against 4.91 µs, 15 %) and grows as
+links^2.5 against the elimination's links^1.3, which puts the crossing near 22-25."""
+
+
+def articulated_min_ndof(structure: Structure) -> int:
+    """The threshold of :func:`articulated_solve` for this arm's motion (planar or spatial)."""
+    return ARTICULATED_MIN_NDOF * (1 if planar_motion(structure) else SPATIAL_THRESHOLD_FACTOR)
 
 
 def articulated_solve(structure: Structure) -> bool:
     """Whether accel solves I xdd = Re by the articulated elimination instead of the L D L^T of I
-    (structural, in the cache key). Not for complete rotor models: their gyroscopic coupling adds
-    rank-one terms to I that the chain's per-link quantities have no place for."""
+    (structural, in the cache key): from :func:`articulated_min_ndof` coordinates on. Not for
+    complete rotor models: their gyroscopic coupling adds rank-one terms to I that the chain's
+    per-link quantities have no place for."""
     complete_rotors = structure.rotor_model == "complete" and any(link.has_rotor for link in structure.links)
-    return not complete_rotors and structure.ndof >= ARTICULATED_MIN_NDOF
+    return not complete_rotors and structure.ndof >= articulated_min_ndof(structure)
