@@ -104,6 +104,8 @@ def test_planar_arm_solves_in_four_coordinates_per_frame(paper_arm, articulated,
              replace(paper_arm.links[1], modes=ModeCounts(y=2)))
     robot = replace(paper_arm, name="planar_turned_over", joints=(Joint(), Joint(alpha=np.pi)), links=links,
                     gravity=(0.0, -9.81, 0.0), geometric_stiffening=True)
+    assert structure_module.planar_motion(structure_of(robot))
+    assert not structure_module.planar_motion(structure_of(replace(robot, joints=(Joint(), Joint(alpha=0.3)))))
     model, reference = articulated(robot), lagrange(robot)
     source = next(model.info.directory.glob("*_model.c")).read_text()
     assert "#define DIM 4\n" in source
