@@ -5,7 +5,8 @@ solve of long arms"). Every frame partial of the recursion factors as ``dT_b/dx_
 every frame b >= start(s), with the 4x4 ``Xi_s = (dT_a/dx_s) T_a^-1`` (a = start(s), zero last row)
 the same for all of them: T_b = T_a (E_a A_{a+1} ... ) and the factor after T_a does not depend on
 x_s. With Phi_s the structurally non-zero entries of Xi_s (rows x columns; 12 spatial, and for a
-planar arm its 4 independent coordinates of :func:`_planar_basis`), the inertia matrix of :mod:`.derivation` (Step 7) is, exactly,
+planar arm its 4 independent coordinates of :func:`_planar_basis`), the inertia matrix of
+:mod:`.derivation` (Step 7) is, exactly,
 
     I_st = sum_{h >= max(start_s, start_t)} Phi_s^T Bcal_h Phi_t                 (moved frames)
            + Phi_s^T Psi_h[:, f]           for t = mode f of link h, start_s <= h (own deformation)
