@@ -10,9 +10,15 @@ Lagrange reference (:mod:`reference.lagrange`) once per session.
 The flexible samples have soft sections (frequencies up to a few hundred Hz) so that every term of the
 dynamics has a comparable size at the random states of the tests and an integration over seconds
 stays cheap; the paper's arm has the values of its Table 1.
+
+The suite compiles its models at -O1 (``FLEXARM_CFLAGS``, unless the caller set it): the suite's
+builds are half its CPU time, -O1 compiles in less than half the time of the default -O3, and under
+``-std=c99`` (no contraction, no fast math) both give the same IEEE results, which
+``tests/test_clones.py`` holds bit for bit against the default flags.
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +28,9 @@ import flexarm
 from flexarm import Joint, Link, ModeCounts, Robot, Section
 from flexarm.compile import CompilerError, compiler_command
 from reference.lagrange import lagrange_reference
+
+SUITE_CFLAGS = "-O1 -g0 -std=c99 -fPIC"
+os.environ.setdefault("FLEXARM_CFLAGS", SUITE_CFLAGS)   # set before any CompilerOptions is made
 
 BUILD_DIR = Path(__file__).resolve().parents[1] / "build" / "tests"
 """Where the tests build their models (inside the project's git-ignored build/)."""

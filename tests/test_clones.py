@@ -2,10 +2,13 @@
 target_clones on the generated parts, the L D L^T solve and the integrator, chosen when the library
 is loaded) give the portable code's results bit for bit: AVX2 has no fused multiply-add, so both
 copies perform the same IEEE operations in the same order. Held against a build of the same model
-with ``-DFLEXARM_NO_CLONES`` (the portable copy alone) on the paper's manoeuvre and on random states.
+with ``-DFLEXARM_NO_CLONES`` (the portable copy alone) on the paper's manoeuvre and on random states,
+both with the default flags (-O3); and the suite's own -O1 build of the model (tests/conftest.py,
+``FLEXARM_CFLAGS``) gives the same bits as both, which is why the rest of the suite may build at -O1.
 """
 from __future__ import annotations
 
+import json
 import platform
 from pathlib import Path
 
@@ -14,7 +17,7 @@ import pytest
 
 import flexarm
 from flexarm import experiment
-from flexarm.compile import CompilerOptions, host_cpu
+from flexarm.compile import DEFAULT_FLAGS, CompilerOptions, host_cpu
 from flexarm.compiled_integrator import simulate_compiled
 
 from conftest import BUILD_DIR
@@ -26,11 +29,18 @@ pytestmark = pytest.mark.skipif(
 
 @pytest.fixture(scope="module")
 def models(built_model):
-    """(the model as built by default, the same model with the portable code alone)."""
+    """(the model built with the default flags, the same with the portable code alone, the suite's
+    -O1 build)."""
     robot = experiment.paper_robot()
+    default = flexarm.build(robot, build_dir=BUILD_DIR, options=CompilerOptions(flags=DEFAULT_FLAGS))
     portable = flexarm.build(robot, build_dir=BUILD_DIR, options=CompilerOptions(
-        flags=CompilerOptions().flags + ("-DFLEXARM_NO_CLONES",)))
-    return built_model(robot), portable
+        flags=DEFAULT_FLAGS + ("-DFLEXARM_NO_CLONES",)))
+    return default, portable, built_model(robot)
+
+
+def _flags(model) -> list[str]:
+    """The compile flags a model was built with (its manifest's key document)."""
+    return json.loads((Path(model.info.directory) / "manifest.json").read_text())["key_document"]["toolchain"]["flags"]
 
 
 def _extension(model) -> bytes:
@@ -39,20 +49,24 @@ def _extension(model) -> bytes:
 
 
 def test_default_build_holds_avx2_copies_and_the_portable_build_none(models):
-    default, portable = models
+    default, portable, _ = models
     assert b"gen_dynamics_part0.avx2" in _extension(default)
     assert b"simulate_prescribed.avx2" in _extension(default)
     assert b".avx2" not in _extension(portable)
 
 
-def test_avx2_copies_equal_the_portable_code_bit_for_bit(models, rng):
-    default, portable = models
+def test_avx2_copies_and_the_suites_o1_build_equal_the_portable_code_bit_for_bit(models, rng):
+    default, portable, suite = models
+    assert "-O3" in _flags(default) and "-O3" in _flags(portable) and _flags(suite)[0] == "-O1"
     torque = experiment.paper_torque()
     runs = [simulate_compiled(m, torque, 1.2, rtol=1e-8, atol=1e-10) for m in models]
-    assert runs[0].stats == runs[1].stats
-    for column in ("t", "x", "xd", "tau", "end_effector", "kinetic", "potential"):
-        assert np.array_equal(getattr(runs[0], column), getattr(runs[1], column)), column
+    for run in runs[1:]:
+        assert run.stats == runs[0].stats
+        for column in ("t", "x", "xd", "tau", "end_effector", "kinetic", "potential"):
+            assert np.array_equal(getattr(run, column), getattr(runs[0], column)), column
     x = 0.01 * rng.standard_normal((64, default.ndof))
     xd = 0.1 * rng.standard_normal((64, default.ndof))
     tau = 0.1 * rng.standard_normal((64, default.n_links))
-    assert np.array_equal(default.accel_batch(x, xd, tau), portable.accel_batch(x, xd, tau))
+    reference = portable.accel_batch(x, xd, tau)
+    for model in (default, suite):
+        assert np.array_equal(model.accel_batch(x, xd, tau), reference)

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from flexarm import compile as compile_module
-from flexarm.compile import (MANIFEST, CompilerError, CompilerOptions, CSources, build_library,
+from flexarm.compile import (DEFAULT_FLAGS, MANIFEST, CompilerError, CompilerOptions, CSources, build_library,
                              build_model, cache_key, compiler_command)
 from flexarm.loader import load_extension
 
@@ -189,7 +189,7 @@ def test_key_depends_on_material_and_flags_only(toolchain):
     assert re.fullmatch(r"[0-9a-f]{64}", base)
     assert cache_key(reordered, options) == base
     assert cache_key(KEY_MATERIAL, CompilerOptions(cc=options.cc, jobs=1)) == base
-    changed_flags = CompilerOptions(cc=options.cc, flags=("-O1", "-g0", "-std=c99", "-fPIC"))
+    changed_flags = CompilerOptions(cc=options.cc, flags=options.flags + ("-DFLEXARM_KEY_TEST",))
     changed_material = {**KEY_MATERIAL, "structure": {"n_links": 2, "families": ["y", "z"]}}
     other_cc = CompilerOptions(cc=_REAL_CC)  # same compiler, reached without the wrapper
     keys = {base, cache_key(KEY_MATERIAL, changed_flags), cache_key(changed_material, options),
@@ -488,3 +488,14 @@ def test_a_library_and_an_extension_of_the_same_material_do_not_share_a_build(to
 def test_a_library_name_must_be_a_c_identifier(tmp_path):
     with pytest.raises(ValueError, match="library_name must be a C identifier, got 'tiny-lib'"):
         build_library("tiny", "tiny-lib", KEY_MATERIAL, Spy(), tmp_path)
+
+
+def test_default_flags_come_from_flexarm_cflags_when_set(monkeypatch):
+    monkeypatch.setenv("FLEXARM_CFLAGS", "-O2 -g0 -std=c99 -fPIC -DNAME='a b'")
+    assert CompilerOptions().flags == ("-O2", "-g0", "-std=c99", "-fPIC", "-DNAME=a b")
+    monkeypatch.delenv("FLEXARM_CFLAGS")
+    assert CompilerOptions().flags == DEFAULT_FLAGS == ("-O3", "-g0", "-std=c99", "-fPIC")
+    monkeypatch.setenv("FLEXARM_CFLAGS", "  ")
+    with pytest.raises(ValueError, match=r"FLEXARM_CFLAGS is set but empty; unset it for the default flags "
+                                         r"-O3 -g0 -std=c99 -fPIC"):
+        CompilerOptions()

@@ -137,6 +137,24 @@ def _default_cc() -> str:
     return os.environ.get("CC") or "cc"
 
 
+DEFAULT_FLAGS = ("-O3", "-g0", "-std=c99", "-fPIC")
+"""The flags of a build unless ``FLEXARM_CFLAGS`` says otherwise."""
+
+
+def _default_flags() -> tuple[str, ...]:
+    """``$FLEXARM_CFLAGS`` split like shell words when set (e.g. the test suite's ``-O1``: the same
+    IEEE results, since ``-std=c99`` contracts nothing, at less than half the compile time), else
+    :data:`DEFAULT_FLAGS`."""
+    text = os.environ.get("FLEXARM_CFLAGS")
+    if text is None:
+        return DEFAULT_FLAGS
+    flags = tuple(shlex.split(text))
+    if not flags:
+        raise ValueError("FLEXARM_CFLAGS is set but empty; unset it for the default flags "
+                         f"{' '.join(DEFAULT_FLAGS)}")
+    return flags
+
+
 @dataclass(frozen=True)
 class CompilerOptions:
     """How to compile: the compiler command, its flags and the number of parallel compiles.
@@ -147,13 +165,14 @@ class CompilerOptions:
         Compiler command (split like a shell word list, e.g. ``"ccache gcc"``). Default: the ``CC``
         environment variable when set, else ``"cc"``.
     flags : tuple of str
-        Flags for every compile and for the link. Part of the cache key.
+        Flags for every compile and for the link. Part of the cache key. Default: the
+        ``FLEXARM_CFLAGS`` environment variable (shell words) when set, else :data:`DEFAULT_FLAGS`.
     jobs : int or None
         Parallel compiles; None means ``os.cpu_count()``. Not part of the cache key.
     """
 
     cc: str = field(default_factory=_default_cc)
-    flags: tuple[str, ...] = ("-O3", "-g0", "-std=c99", "-fPIC")
+    flags: tuple[str, ...] = field(default_factory=_default_flags)
     jobs: int | None = None
 
     def __post_init__(self) -> None:
