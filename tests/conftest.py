@@ -27,6 +27,7 @@ import pytest
 import flexarm
 from flexarm import Joint, Link, ModeCounts, Robot, Section
 from flexarm.compile import CompilerError, compiler_command
+from flexarm.structure import articulated_solve, structure_of
 from reference.lagrange import lagrange_reference
 
 SUITE_CFLAGS = "-O1 -g0 -std=c99 -fPIC"
@@ -155,16 +156,21 @@ def _missing_compiler():
 
 @pytest.fixture(scope="session")
 def built_model():
-    """``built_model(robot) -> flexarm.Model``, built once per robot and session."""
+    """``built_model(robot) -> flexarm.Model``, built once per robot and session.
+
+    Keyed by the robot and the solve its structure gets (:func:`flexarm.structure.articulated_solve`),
+    the one generator choice a test changes (tests/test_chain.py lowers its threshold): the same robot
+    built both ways is two models."""
     missing = _missing_compiler()
     if missing:
         pytest.skip(f"compiled models cannot be built: {missing}")
     cache = {}
 
     def build(robot):
-        if robot not in cache:
-            cache[robot] = flexarm.build(robot, build_dir=BUILD_DIR)
-        return cache[robot]
+        key = (robot, articulated_solve(structure_of(robot)))
+        if key not in cache:
+            cache[key] = flexarm.build(robot, build_dir=BUILD_DIR)
+        return cache[key]
     return build
 
 

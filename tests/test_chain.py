@@ -14,10 +14,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import flexarm
 import flexarm.structure as structure_module
 from flexarm.structure import articulated_solve, structure_of
-from conftest import BUILD_DIR, _missing_compiler
 from reference import mass_scaling, random_state, relative_error
 
 STATES = 4
@@ -29,24 +27,15 @@ def routine_ops(model) -> dict:
 
 
 @pytest.fixture(scope="module")
-def articulated():
-    """``articulated(robot) -> Model`` built with the articulated solve (threshold lowered).
-
-    Built here, not through ``built_model``: its session cache is keyed by the robot alone and may
-    hold the same robot's L D L^T build from another test module of this worker."""
-    missing = _missing_compiler()
-    if missing:
-        pytest.skip(f"compiled models cannot be built: {missing}")
-    cache = {}
-
+def articulated(built_model):
+    """``articulated(robot) -> Model`` built with the articulated solve (threshold lowered)."""
     def build(robot):
-        if robot not in cache:
-            with pytest.MonkeyPatch.context() as patch:
-                patch.setattr(structure_module, "ARTICULATED_MIN_NDOF", 1)
-                assert articulated_solve(structure_of(robot))
-                cache[robot] = flexarm.build(robot, build_dir=BUILD_DIR)
-        assert "chain" in routine_ops(cache[robot])
-        return cache[robot]
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(structure_module, "ARTICULATED_MIN_NDOF", 1)
+            assert articulated_solve(structure_of(robot))
+            model = built_model(robot)
+        assert "chain" in routine_ops(model)
+        return model
     return build
 
 
