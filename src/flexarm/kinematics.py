@@ -28,15 +28,13 @@ is the end effector. The compiled integrator writes the same columns in C at eve
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from numbers import Real
 
 import numpy as np
 
 from .modal_integrals import shape_link
 from .modes import link_modes
-from .sensors import GaugeSet, StrainGauges
+from .sensors import GaugeSet, StrainGauges, finite_number
 from .structure import FAMILY_COMPONENTS
 
 KINEMATIC_OUTPUTS = ("pose", "velocity", "acceleration", "angular_acceleration")
@@ -47,12 +45,6 @@ KIND_FLAGS = {"pose": "OUTPUT_POSE", "velocity": "OUTPUT_VELOCITY", "acceleratio
 POINT_QUANTITIES = (("{}", "m"), ("v{}", "m/s"), ("a{}", "m/s^2"), ("f{}", "m/s^2"), ("f{}_local", "m/s^2"),
                     ("w{}", "rad/s"), ("w{}_local", "rad/s"), ("alpha{}", "rad/s^2"))
 """The column suffixes and units of a point's outputs, in the order of ``point_outputs``."""
-
-
-def _finite(value, where):
-    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
-        raise ValueError(f"{where}: must be a finite number, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -84,12 +76,12 @@ class Accelerometer:
         where = f"Accelerometer(link={self.link!r}, eta={self.eta!r})"
         if isinstance(self.link, bool) or not isinstance(self.link, int) or self.link < 1:
             raise ValueError(f"{where}.link: must be a 1-based link number, got {self.link!r}")
-        object.__setattr__(self, "eta", _finite(self.eta, f"{where}.eta"))
+        object.__setattr__(self, "eta", finite_number(self.eta, f"{where}.eta", ValueError))
         offset = tuple(np.ravel(np.asarray(self.offset, dtype=object)))
         if len(offset) != 3:
             raise ValueError(f"{where}.offset: must be 3 numbers (x, y, z in the section frame) [m], "
                              f"got {self.offset!r}")
-        object.__setattr__(self, "offset", tuple(_finite(v, f"{where}.offset") for v in offset))
+        object.__setattr__(self, "offset", tuple(finite_number(v, f"{where}.offset", ValueError) for v in offset))
         if self.axes is not None:
             axes = np.asarray(self.axes, dtype=float)
             if axes.shape != (3, 3) or not np.isfinite(axes).all() \

@@ -64,9 +64,10 @@ class GaugeError(ValueError):
     """A gauge set that does not fit the robot, or gauges that cannot determine the modes."""
 
 
-def _finite(value, where: str) -> float:
+def finite_number(value, where: str, error=GaugeError) -> float:
+    """`value` as a float, or `error` naming `where` when it is not a finite real number (bool too)."""
     if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
-        raise GaugeError(f"{where}: must be a finite number, got {value!r}")
+        raise error(f"{where}: must be a finite number, got {value!r}")
     return float(value)
 
 
@@ -112,10 +113,10 @@ class GaugeSet:
         if positions.ndim != 1 or positions.size == 0:
             raise GaugeError(f"{where}.positions: must be a non-empty sequence of eta [m], got {self.positions!r}")
         object.__setattr__(self, "positions",
-                           tuple(_finite(p, f"{where}.positions[{k}]") for k, p in enumerate(positions)))
+                           tuple(finite_number(p, f"{where}.positions[{k}]") for k, p in enumerate(positions)))
         object.__setattr__(self, "fibre", self._checked_fibre(where))
         if self.gauge_factor is not None:
-            k = _finite(self.gauge_factor, f"{where}.gauge_factor")
+            k = finite_number(self.gauge_factor, f"{where}.gauge_factor")
             if k <= 0.0:
                 raise GaugeError(f"{where}.gauge_factor: must be positive, got {k!r}")
             object.__setattr__(self, "gauge_factor", k)
@@ -133,7 +134,7 @@ class GaugeSet:
             return None
         if self.fibre is None:
             raise GaugeError(f"{where}.fibre: required for {self.family} gauges: the fibre distance c [m]")
-        c = _finite(self.fibre, f"{where}.fibre")
+        c = finite_number(self.fibre, f"{where}.fibre")
         if c == 0.0:
             raise GaugeError(f"{where}.fibre: 0 is the neutral axis, where the {self.family} strain vanishes; "
                              f"give the gauge's distance c [m] from it")
