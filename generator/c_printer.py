@@ -153,6 +153,12 @@ def public_declaration(signature: str) -> str:
     return signature.replace("*restrict ", "*").replace("double *I", "double *packed") + ";"
 
 
+HOT_ROUTINES = ("dynamics", "chain")
+"""The routines accel evaluates at every stage (I and Re, or the articulated solve's S and Re): their
+parts get the AVX2 copies (``<prefix>CLONES``); the others (kinematics, link loads, the mass matrix
+alone, ...) run once per sample or call, and a second copy would only lengthen the compile."""
+
+
 def print_routine(prefix: str, routine: Routine, statements_per_part: int):
     """C definitions of one routine: its parts, and the function that calls them in order.
 
@@ -171,7 +177,8 @@ def print_routine(prefix: str, routine: Routine, statements_per_part: int):
     for number, chunk in enumerate(chunks):
         signature = _signature(prefix, routine, f"_part{number}")
         body = "\n".join(_part_lines(chunk, slots, printer))
-        parts.append((public_declaration(signature), f"{prefix}CLONES\n{signature}\n{{\n{body}\n}}\n"))
+        clones = f"{prefix}CLONES\n" if routine.name in HOT_ROUTINES else ""
+        parts.append((public_declaration(signature), f"{clones}{signature}\n{{\n{body}\n}}\n"))
         calls.append(f"    {prefix}gen_{routine.name}_part{number}({', '.join(call_args)});")
     work = max(len(slots), 1)
     main = (f"{_signature(prefix, routine)}\n{{\n    double w[{work}];\n" + "\n".join(calls) + "\n}\n")

@@ -1,10 +1,11 @@
 """The AVX2 copies of the hot C definitions (``<prefix>CLONES`` in the model's header: gcc's
-target_clones on the generated parts, the L D L^T solve and the integrator, chosen when the library
-is loaded) give the portable code's results bit for bit: AVX2 has no fused multiply-add, so both
-copies perform the same IEEE operations in the same order. Held against a build of the same model
-with ``-DFLEXARM_NO_CLONES`` (the portable copy alone) on the paper's manoeuvre and on random states,
-both with the default flags (-O3); and the suite's own -O1 build of the model (tests/conftest.py,
-``FLEXARM_CFLAGS``) gives the same bits as both, which is why the rest of the suite may build at -O1.
+target_clones on the parts of the routines accel evaluates, the L D L^T solve and the integrator,
+chosen when the library is loaded) give the portable code's results bit for bit: AVX2 has no fused
+multiply-add, so both copies perform the same IEEE operations in the same order. Held against a
+build of the same model with ``-DFLEXARM_NO_CLONES`` (the portable copy alone) on the paper's
+manoeuvre and on random states, both with the default flags (-O3); and the suite's own -O1 build of
+the model (tests/conftest.py, ``FLEXARM_CFLAGS``) gives the same bits as both, which is why the rest
+of the suite may build at -O1.
 """
 from __future__ import annotations
 
@@ -51,6 +52,7 @@ def _extension(model) -> bytes:
 def test_default_build_holds_avx2_copies_and_the_portable_build_none(models):
     default, portable, _ = models
     assert b"gen_dynamics_part0.avx2" in _extension(default)
+    assert b"gen_poses_part0.avx2" not in _extension(default)   # a routine off accel's path: one copy
     assert b"simulate_prescribed.avx2" in _extension(default)
     assert b".avx2" not in _extension(portable)
 
