@@ -23,7 +23,7 @@ NEGATED_FACTOR = 0.5 * (PRECEDENCE["Pow"] + PRECEDENCE["Mul"])
 """What SymPy parenthesises a lone factor after a minus sign at (between Mul and Pow)."""
 
 FUNCTIONS = {sp.sin: "sin", sp.cos: "cos"}
-"""One-argument functions written as ``name(argument)`` (C99's names for doubles)."""
+"""One-argument functions written as ``name(argument)``, name the printer's C function of them."""
 
 PLAIN_NUMBERS = (sp.Float, sp.Rational)
 """Number classes with a finite, nonzero value whenever they occur in a product."""
@@ -46,6 +46,7 @@ class FastText:
         self.is_number: dict = {}
         self.complex_values: dict = {}
         self.class_precedence: dict = {}
+        self.function_names = {cls: printer.known_functions[name] for cls, name in FUNCTIONS.items()}
 
     def text(self, expr) -> str:
         printer = self.printer
@@ -72,7 +73,7 @@ class FastText:
             if cls is sp.Mul:
                 return self.mul(expr)
             if len(expr.args) == 1:
-                return f"{FUNCTIONS[cls]}({self.node(expr.args[0])})"
+                return f"{self.function_names[cls]}({self.node(expr.args[0])})"
         if expr.is_Number:
             return self.number(expr)
         raise Unknown(cls.__name__)

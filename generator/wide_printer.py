@@ -4,8 +4,9 @@ Part of the "C printing" stage, beside :mod:`.c_printer`. The same :class:`~.opt
 scalar code is printed once more with every double replaced by a GCC/Clang vector of W doubles
 (``vector_size(8 W)``, structure of arrays: slot ``x[i]`` holds coordinate i of the W states), so that
 each statement is one SIMD instruction over the lanes. The arithmetic of a lane is the scalar code's,
-operation for operation (libm functions are called lane by lane): without FMA contraction the lanes
-equal the scalar results bit for bit. One translation unit per width: W = 4 compiled for AVX2 (a
+operation for operation (sin and cos are flexarm's own on whole vectors, templates/sincos.c.tmpl; any
+other libm function is called lane by lane): without FMA contraction the lanes equal the scalar
+results bit for bit. One translation unit per width: W = 4 compiled for AVX2 (a
 ``#pragma GCC target`` on x86-64 with gcc, chosen at run time by ``__builtin_cpu_supports``), W = 2
 for the baseline (SSE2, NEON). ``benchmarks/ensemble.py`` measured vector extensions against loops
 over the lanes: see the README's "Ensembles in SIMD lanes".
@@ -14,16 +15,18 @@ from __future__ import annotations
 
 import re
 
-from .c_printer import ArrayPrinter, _part_lines, _split, _work_slots
+from .c_printer import (OWN_FUNCTIONS, ArrayPrinter, _part_lines, _split, _work_slots, paired_sincos,
+                        sincos_source)
 from .ldlt import STRAIGHT_LINE_MAX, _difference, _packed
 from .optimise import Routine
 
 WIDTHS = (4, 2)
 """The lane widths compiled into every model: 4 (AVX2, when the CPU has it), 2 (the fallback)."""
 
-LANE_FUNCTIONS = ("sin", "cos", "tan", "sqrt", "exp", "log", "pow", "fabs", "atan2", "asin", "acos", "atan",
-                  "sinh", "cosh", "tanh", "fmin", "fmax")
-"""libm functions the generated code may call; the wide code calls each lane by lane."""
+LANE_FUNCTIONS = ("tan", "sqrt", "exp", "log", "pow", "fabs", "atan2", "asin", "acos", "atan", "sinh", "cosh",
+                  "tanh", "fmin", "fmax")
+"""libm functions the generated code may call; the wide code calls each lane by lane (sin and cos are
+flexarm's own, :data:`.c_printer.OWN_FUNCTIONS`, on whole vectors: templates/sincos.c.tmpl)."""
 
 _CALL = re.compile(r"\b([A-Za-z_]\w*)\(")
 
@@ -38,9 +41,9 @@ def _lane_calls(text: str) -> str:
     error (the wide code would not compile, or not mean the same)."""
     def replace(match):
         name = match.group(1)
-        if name not in LANE_FUNCTIONS:
+        if name not in LANE_FUNCTIONS and name not in OWN_FUNCTIONS.values():
             raise ValueError(f"wide printer: the generated code calls {name}(), which has no lane-wise "
-                             f"version (known: {', '.join(LANE_FUNCTIONS)})")
+                             f"version (known: {', '.join((*LANE_FUNCTIONS, *OWN_FUNCTIONS.values()))})")
         return f"lane_{name}("
     return _CALL.sub(replace, text)
 
@@ -49,40 +52,6 @@ def _value(printer: ArrayPrinter, expr) -> str:
     """A vector-valued C expression of `expr`: lane-wise calls, a constant broadcast with SPLAT."""
     text = _lane_calls(printer.doprint(expr))
     return text if expr.free_symbols else f"SPLAT({text})"
-
-
-_LOCAL_CALL = re.compile(r"    const VD (\w+) = lane_(sin|cos)\((.*)\);")
-
-
-def _call_argument(text: str):
-    """The argument of a call from the text after its opening parenthesis (``a)``: ``a``), when the
-    call is the whole expression; else None."""
-    depth = 1
-    for position, character in enumerate(text):
-        depth += {"(": 1, ")": -1}.get(character, 0)
-        if depth == 0 and position < len(text) - 1:
-            return None
-    return text[:-1]
-
-
-def _paired_sincos(lines: list[str]) -> list[str]:
-    """`lines` with each pair of locals ``s = lane_sin(a)``, ``c = lane_cos(a)`` of one argument
-    computed by one ``lane_sincos``: one loop over the lanes calling sin and cos of the same
-    double, which gcc turns into glibc's sincos, as it does in the scalar code (glibc's sincos
-    gives sin's and cos's values, so the lanes stay equal to the scalar code)."""
-    calls = {}
-    for number, line in enumerate(lines):
-        match = _LOCAL_CALL.fullmatch(line)
-        argument = match and _call_argument(match.group(3) + ")")
-        if argument:
-            calls.setdefault(argument, {}).setdefault(match.group(2), (number, match.group(1)))
-    out = list(lines)
-    for argument, found in calls.items():
-        if len(found) == 2:
-            (first, sine), (second, cosine) = found["sin"], found["cos"]
-            out[min(first, second)] = f"    VD {sine}, {cosine};\n    lane_sincos({argument}, &{sine}, &{cosine});"
-            out[max(first, second)] = None
-    return [line for line in out if line is not None]
 
 
 def _signature(name: str, routine: Routine, part: bool) -> str:
@@ -104,7 +73,7 @@ def wide_dynamics(prefix: str, routine: Routine, statements_per_part: int) -> st
     for number, chunk in enumerate(chunks):
         lines = list(_part_lines(chunk, slots, printer, "VD", lambda expr: _value(printer, expr)))
         name = f"{prefix}gen_dynamics_part{number}"
-        parts.append(f"static {_signature(name, routine, True)}\n{{\n" + "\n".join(_paired_sincos(lines)) + "\n}\n")
+        parts.append(f"static {_signature(name, routine, True)}\n{{\n" + "\n".join(paired_sincos(lines, "VD", "lane_fa_")) + "\n}\n")
         calls.append(f"    {name}({call});")
     work = max(len(slots), 1)
     main = (f"{_signature(prefix + 'gen_dynamics', routine, False)}\n{{\n    VD w[{work}];\n"
@@ -200,6 +169,7 @@ def wide_sources(prefix: str, routine: Routine, fields: dict, statements_per_par
         text = template("wide.c.tmpl").substitute(
             fields, width=width, avx2=int(width == 4), lanes=lanes,
             negative_zeros=", ".join(["-0.0"] * width), lane_functions=_lane_function_lines(),
+            sincos=sincos_source(lanes=True),
             dynamics=wide_dynamics(lanes, routine, statements_per_part), ldlt=ldlt)
         sources.append((f"{prefix}wide{width}.c", text))
     return sources
