@@ -15,7 +15,7 @@ from flexarm import ModeCounts
 from flexarm.arms import default_arm
 from flexarm.build import generating_sources, key_material, model_meta, source_digest
 from flexarm.generator import generate_sources
-from flexarm.generator.c_printer import ArrayPrinter, print_routine
+from flexarm.generator.c_printer import ArrayPrinter, paired_sincos, print_routine
 from flexarm.generator.derivation import Derivation, derive, make_inputs
 from flexarm.generator.optimise import make_routine, make_routines
 from flexarm.generator.python_eval import python_function
@@ -34,7 +34,15 @@ def test_printer_maps_inputs_to_array_slots_and_expands_small_powers():
     assert printer.doprint(x0 * p3) == "p[3]*x[0]"
     assert printer.doprint(t ** 2) == "(v_T1_00*v_T1_00)"
     assert printer.doprint(1 / t) == "(1.0/v_T1_00)"
-    assert printer.doprint(sp.cos(x0)) == "cos(x[0])"
+    assert printer.doprint(sp.cos(x0)) == "fa_cos(x[0])"   # flexarm's own (templates/sincos.c.tmpl)
+
+
+def test_the_sine_and_cosine_locals_of_one_argument_become_one_sincos_call():
+    lines = ["    const double v_s1 = fa_sin(x[0]);", "    const double v_a = 2*v_s1;",
+             "    const double v_c1 = fa_cos(x[0]);", "    const double v_s2 = fa_sin(x[1] + x[0]);",
+             "    w[0] = fa_cos(x[1]);", "    const double v_b = fa_sin(x[1])*fa_cos(x[1]);"]
+    assert paired_sincos(lines) == ["    double v_s1, v_c1;\n    fa_sincos(x[0], &v_s1, &v_c1);", *lines[1:2],
+                                    *lines[3:]]
 
 
 def test_an_intermediate_named_like_an_input_is_a_local_in_c_and_python():
