@@ -37,6 +37,7 @@ import flexarm
 from flexarm import experiment
 from flexarm.compile import CompilerOptions, compiler_command
 from flexarm.compiled_integrator import simulate_batch
+from flexarm.generator.c_printer import sincos_source
 from flexarm.parameters import parameter_values
 
 RTOL, ATOL = 1e-8, 1e-10
@@ -101,18 +102,19 @@ int flexarm_bench(int reps, const double *in, double *out)
 
 def lane_loops(text: str, prefix: str) -> str:
     """The W = 4 translation unit with its dynamics as plain loops over the lanes: each part's body
-    one loop ``for l < W`` of the scalar statements on lane l (doubles, libm), for gcc to vectorise."""
+    one loop ``for l < W`` of the scalar statements on lane l (doubles, the scalar fa_sincos, libm),
+    for gcc to vectorise."""
     head, _, rest = text.partition(f"static void {prefix}w4_gen_dynamics_part0")
     rest = f"static void {prefix}w4_gen_dynamics_part0" + rest
     body_end = rest.index(f"void {prefix}w4_gen_dynamics(")
     parts, tail = rest[:body_end], rest[body_end:]
     parts = re.sub(r"\b(x|xd|tau|p|w|I|Re)\[(\d+)\]", r"\1[\2][l]", parts)
     parts = parts.replace("\n    const VD ", "\n    const double ").replace("SPLAT(", "(")
-    parts = re.sub(r"    VD (\w+), (\w+);\n    lane_sincos\((.*), &\1, &\2\);",
-                   r"    const double \1 = sin(\3), \2 = cos(\3);", parts)
+    parts = re.sub(r"    VD (\w+), (\w+);\n    lane_fa_sincos\((.*), &\1, &\2\);",
+                   r"    double \1, \2;\n    fa_sincos(\3, &\1, &\2);", parts)
     parts = re.sub(r"\blane_(\w+)\(", r"\1(", parts)
     parts = parts.replace(")\n{\n", ")\n{\n    for (int l = 0; l < W; ++l) {\n").replace("\n}\n", "\n    }\n}\n")
-    return head + parts + tail
+    return head + sincos_source() + parts + tail
 
 
 def printing_variants(model, reps: int = 20000, rounds: int = 7) -> dict:

@@ -9,8 +9,10 @@ the others are locals. Parts are packed into files of ~200 KB so they compile in
 of the routines accel does not evaluate are cold (compiled at a lower level, :func:`hot_routines`).
 The printer only maps symbols to array slots (``x[i]``, ``p[k]``, ``w[k]``), by symbol identity (the
 routine's inputs, the work array's temporaries; every other symbol is a local ``v_<name>``); the rest
-is SymPy's C99 printer's text, written by :mod:`.c_expression`. Output is deterministic: no
-timestamps, list order everywhere.
+is SymPy's C99 printer's text, written by :mod:`.c_expression`, except that sin and cos are
+flexarm's own ``fa_sin``/``fa_cos`` (templates/sincos.c.tmpl, in every file of part functions; a local
+sine and cosine of one argument become one ``fa_sincos``), whose lane-wide copy gives the wide code
+the same bits. Output is deterministic: no timestamps, list order everywhere.
 """
 from __future__ import annotations
 
