@@ -6,7 +6,9 @@ Reference: mpmath at 140 bits (it ships with SymPy), on ~100,000 arguments: unif
 bound of the reduction 2^19 pi/2, tiny values, subnormals, +-0, the bound and the double below it. The largest error
 must be <= 1 ulp (fdlibm's bound for its kernels); libm's sin and cos, evaluated on the same points,
 are measured beside it (``pytest -s`` prints both). Every lane must equal the scalar value bit for
-bit, on these points and on the libm fallback (beyond the bound, inf, NaN), which must be libm's.
+bit, on these points and on the libm fallback (beyond the bound, inf, NaN), which must be libm's;
+and a model's accelerations in lanes equal its scalar ones at joint angles in every quadrant and
+beyond the bound.
 """
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ import numpy as np
 import pytest
 from mpmath.libmp import from_float, from_int, mpf_cos_sin, mpf_mul, mpf_pi, mpf_shift, mpf_sub, to_float
 
+from flexarm import experiment
 from flexarm.compile import DEFAULT_FLAGS, CompilerOptions, CSources, build_model
 from flexarm.generator.c_printer import sincos_source
 from flexarm.loader import load_extension
@@ -166,3 +169,16 @@ def test_signed_zeros_and_the_libm_fallback_in_scalar_and_lanes(library):
     for got, want in zip(scalar, libm):
         assert np.array_equal(got[beyond].view(np.uint64), want[beyond].view(np.uint64))
     assert np.isnan(s[[9, 10, 16, 17]]).all() and np.isnan(c[[9, 10, 16, 17]]).all()
+
+
+@pytest.mark.parametrize("lanes", [4, 2])
+def test_a_models_lanes_equal_its_scalar_accelerations_at_any_joint_angle(built_model, rng, lanes):
+    model = built_model(experiment.paper_robot())
+    n = 4 * 16
+    joints = np.isin(np.arange(model.ndof), model.joint_indices)
+    x = np.where(joints, rng.uniform(-1e3, 1e3, (n, model.ndof)), 0.01 * rng.standard_normal((n, model.ndof)))
+    # lane groups holding angles beyond the bound (libm's sines) beside angles below it
+    x[:6, model.joint_indices[0]] = [3e6, -2e6, BOUND, -np.nextafter(BOUND, np.inf), 1e300, 0.5]
+    xd, tau = rng.uniform(-2.0, 2.0, (n, model.ndof)), rng.uniform(-1.0, 1.0, (n, model.n_links))
+    scalar = model.accel_batch(x, xd, tau)
+    assert np.array_equal(model.accel_batch(x, xd, tau, lanes=lanes).view(np.uint64), scalar.view(np.uint64))
