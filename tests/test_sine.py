@@ -132,7 +132,7 @@ def _ulp_errors(x: np.ndarray, values: dict) -> dict:
             rounded = to_float(value)
             exact[0][row, i], exact[1][row, i] = rounded, to_float(mpf_sub(value, from_float(rounded)))
     rounded, remainder = exact
-    ulp = np.spacing(np.abs(rounded))
+    ulp = np.spacing(np.nextafter(np.abs(rounded), 0.0))   # a power of two: the ulp below it (the smaller)
     return {name: float(np.max(np.abs(((np.stack(pair) - rounded) - remainder) / ulp)))
             for name, pair in values.items()}
 
