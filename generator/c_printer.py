@@ -9,11 +9,14 @@ the others are locals. Parts are packed into files of ~200 KB so they compile in
 of the routines accel does not evaluate are cold (compiled at a lower level, :func:`hot_routines`).
 The printer only maps symbols to array slots (``x[i]``, ``p[k]``, ``w[k]``), by symbol identity (the
 routine's inputs, the work array's temporaries; every other symbol is a local ``v_<name>``); the rest
-is SymPy's C99 printer's text, written by :mod:`.c_expression`. Output is deterministic: no
-timestamps, list order everywhere.
+is SymPy's C99 printer's text, written by :mod:`.c_expression`, except that sin and cos are
+flexarm's own ``fa_sin``/``fa_cos`` (templates/sincos.c.tmpl, in every file of part functions; a local
+sine and cosine of one argument become one ``fa_sincos``), whose lane-wide copy gives the wide code
+the same bits. Output is deterministic: no timestamps, list order everywhere.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from importlib import resources
 from string import Template
@@ -44,13 +47,19 @@ OUTPUT_DECLARATIONS = {"dynamics": "double *restrict I, double *restrict Re",
                        "linearise": "double *restrict drdx, double *restrict drdxd"}
 
 
+OWN_FUNCTIONS = {"sin": "fa_sin", "cos": "fa_cos"}
+"""Functions the generated code computes by flexarm's own C (templates/sincos.c.tmpl) instead of libm's:
+the same bits in the scalar code and in every lane of the wide code."""
+
+
 class ArrayPrinter(C99CodePrinter):
     """C99 printer that maps the symbols of ``slots`` ({symbol: "p[3]"}) to their array slots and
-    every other symbol, whatever its name, to the local ``v_<name>``. ``doprint`` of an expression
+    every other symbol, whatever its name, to the local ``v_<name>``; sin and cos are
+    :data:`OWN_FUNCTIONS`. ``doprint`` of an expression
     writes SymPy's text by :class:`.c_expression.FastText` (memoised for the printer's lifetime)."""
 
     def __init__(self, slots: dict):
-        super().__init__()
+        super().__init__({"user_functions": OWN_FUNCTIONS})
         self.slots = slots
         self.fast = FastText(self, self.sympy_text)
 
@@ -151,6 +160,44 @@ def _part_lines(chunk, slots: dict, printer: ArrayPrinter, c_type: str = "double
     return tuple(lines)
 
 
+def _call_argument(text: str):
+    """The argument of a call from the text after its opening parenthesis (``a)``: ``a``), when the
+    call is the whole expression; else None."""
+    depth = 1
+    for position, character in enumerate(text):
+        depth += {"(": 1, ")": -1}.get(character, 0)
+        if depth == 0 and position < len(text) - 1:
+            return None
+    return text[:-1]
+
+
+def paired_sincos(lines: list[str], c_type: str = "double", call: str = "fa_") -> list[str]:
+    """`lines` with each pair of locals ``s = fa_sin(a)``, ``c = fa_cos(a)`` of one argument computed
+    by one ``fa_sincos(a, &s, &c)`` (`call` the functions' prefix, `c_type` the locals' type): the
+    reduction of the argument is done once (templates/sincos.c.tmpl), the values are the same."""
+    pattern = re.compile(rf"    const {c_type} (\w+) = {call}(sin|cos)\((.*)\);")
+    calls = {}
+    for number, line in enumerate(lines):
+        match = pattern.fullmatch(line)
+        argument = match and _call_argument(match.group(3) + ")")
+        if argument:
+            calls.setdefault(argument, {}).setdefault(match.group(2), (number, match.group(1)))
+    out = list(lines)
+    for argument, found in calls.items():
+        if len(found) == 2:
+            (first, sine), (second, cosine) = found["sin"], found["cos"]
+            out[min(first, second)] = f"    {c_type} {sine}, {cosine};\n    {call}sincos({argument}, &{sine}, &{cosine});"
+            out[max(first, second)] = None
+    return [line for line in out if line is not None]
+
+
+def sincos_source(lanes: bool = False) -> str:
+    """flexarm's sine and cosine (templates/sincos.c.tmpl) for a translation unit: ``fa_sincos``,
+    ``fa_sin``, ``fa_cos`` on doubles, or with `lanes` their vector versions for the wide code."""
+    return _template("sincos.c.tmpl").substitute(real="VD" if lanes else "double", lanes=int(lanes),
+                                                 core="lane_fa_sincos_core" if lanes else "fa_sincos_core")
+
+
 def _signature(prefix: str, routine: Routine, part: str = "") -> str:
     args = [ARGUMENT_DECLARATIONS[a] for a in INPUT_ARRAYS if a in routine.inputs]
     if part:
@@ -199,7 +246,7 @@ def print_routine(prefix: str, routine: Routine, statements_per_part: int, hot: 
     parts, calls = [], []
     for number, chunk in enumerate(chunks):
         signature = _signature(prefix, routine, f"_part{number}")
-        body = "\n".join(_part_lines(chunk, slots, printer))
+        body = "\n".join(paired_sincos(list(_part_lines(chunk, slots, printer))))
         clones = f"{prefix}CLONES\n" if hot else ""
         parts.append((public_declaration(signature), f"{clones}{signature}\n{{\n{body}\n}}\n"))
         calls.append(f"    {prefix}gen_{routine.name}_part{number}({', '.join(call_args)});")
@@ -390,7 +437,8 @@ def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, cha
     hot_files, cold_files = _part_files(hot_parts), _part_files(cold_parts)
     for number, definitions in enumerate(hot_files + cold_files):
         sources.append((f"{prefix}parts{number}.c", f'/* Generated by flexarm: part functions of {meta["name"]}. */\n'
-                        f'#include <math.h>\n#include "{header_name}"\n\n' + "\n".join(definitions)))
+                        f'#include <math.h>\n#include "{header_name}"\n\n' + sincos_source() + "\n"
+                        + "\n".join(definitions)))
     cold = tuple(name for name, _ in sources[len(sources) - len(cold_files):])
     return CSources(name=meta["name"], header_name=header_name, header=header, sources=tuple(sources),
                     cdef=cdef, cold_sources=cold)
