@@ -1,7 +1,7 @@
 """The lane-wide code: W states (or runs) at once in SIMD lanes.
 
-The W-wide accelerations are held to the scalar ones (1e-13; the lanes do the scalar operations, so
-they agree bit for bit with gcc) and, through the same solve, to the Lagrange reference; the
+The W-wide accelerations are held to the scalar ones (bit for bit: the lanes do the scalar
+operations in the same order) and, through the same solve, to the Lagrange reference; the
 ensemble integrator to the scalar integrator: RK4 bit for bit, DOP853 to its tolerance (bit for bit
 when the lanes are the same run), each lane's failure reported as the scalar run reports it.
 """
@@ -14,7 +14,7 @@ import pytest
 
 import flexarm
 from flexarm import control, experiment
-from flexarm.compiled_integrator import simulate_batch
+from flexarm.compiled_integrator import LANES_MAX_NDOF, _lane_count, simulate_batch
 from flexarm.integration import SimulationError
 from flexarm.torques import TorqueTable
 from reference import random_state, relative_error
@@ -57,7 +57,19 @@ def test_wide_accel_equals_the_scalar_accel(model, rng, lanes):
     xd, tau = rng.uniform(-2.0, 2.0, (n, model.ndof)), rng.uniform(-1.0, 1.0, (n, model.n_links))
     scalar = model.accel_batch(x, xd, tau)
     wide = model.accel_batch(x, xd, tau, lanes=lanes)
-    assert np.abs(wide - scalar).max() <= 1e-13 * np.abs(scalar).max()
+    np.testing.assert_array_equal(wide, scalar)      # the same operations in the same order
+
+
+def test_lanes_by_default_only_up_to_the_lane_limit(model):
+    """lanes=None: the CPU's widest for the paper's arm; each run alone for a model of more coordinates
+    than LANES_MAX_NDOF (there the lanes' L D L^T of I is slower than the articulated solve). The
+    stand-in is the paper model's extension with another coordinate count: the rule reads ndof."""
+    widest = int(model.c_symbol("lane_width")())
+    assert widest in (2, 4) and _lane_count(model, None) == widest
+    long_arm = type("LongArm", (), {"ndof": LANES_MAX_NDOF + 1, "lib": model.lib, "c_prefix": model.c_prefix,
+                                    "c_symbol": model.c_symbol})()
+    assert _lane_count(long_arm, None) == 1
+    assert _lane_count(long_arm, 4) == 4                 # asked for, it is taken
 
 
 def test_wide_accel_equals_the_lagrange_solution(built_model, lagrange, flexible_1link, rng):

@@ -140,8 +140,11 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
         together, each stage evaluating the group's accelerations at once. RK4 gives every run's
         scalar result bit for bit; DOPRI5 and DOP853 take one step size per group (its largest
         error decides), each run within its tolerance of the scalar one. None (the default): the
-        widest this CPU runs natively (4 with AVX2, else 2); 1: each run alone (the scalar code). Prescribed runs
-        run alone (None or 1).
+        widest this CPU runs natively (4 with AVX2, else 2), for models of up to
+        :data:`LANES_MAX_NDOF` coordinates (each run alone beyond); 1: each run alone (the scalar
+        code). The lanes solve by the L D L^T of I, so on a model whose ``accel`` uses the
+        articulated solve (long arms) they equal the runs alone to rounding and the conditioning
+        of I, not bit for bit. Prescribed runs run alone (None or 1).
     outputs : SampleOutputs or iterable of str, optional
         The channels every run's samples carry, as in :func:`simulate_compiled`. The gauges' and
         points' mode shapes are each run's: its Robot's, or for a parameter array the model's
@@ -381,9 +384,16 @@ def control_torque(model, controller, t, x, xd):
     return tau
 
 
+LANES_MAX_NDOF = 32
+"""``lanes=None`` integrates a batch in lanes only for models of at most this many coordinates. The
+lanes assemble I and factor it, also where ``accel`` uses the articulated solve (long arms), and
+that costs O(n^3): 8 runs of the default arm with 8 links x 3 modes (32 coordinates) took the same
+CPU time in 4 lanes as alone, with 10 links (40) 1.37x as long (AMD EPYC, gcc 12.2)."""
+
+
 def _lane_count(model, lanes):
-    """The checked number of lanes of a batch: `lanes`, or None: the CPU's widest (1 when the
-    extension predates the ensembles)."""
+    """The checked number of lanes of a batch: `lanes`, or None: the CPU's widest, or 1 for a model of
+    more than :data:`LANES_MAX_NDOF` coordinates or an extension that predates the ensembles."""
     if lanes is not None and lanes not in (1, 2, 4):
         raise ValueError(f"lanes must be None, 1, 2 or 4, got {lanes!r}")
     if not hasattr(model.lib, model.c_prefix + "lane_width"):
@@ -391,7 +401,9 @@ def _lane_count(model, lanes):
             raise ValueError(f"lanes = {lanes}: this model's extension was built without the ensemble "
                              f"integrator; rebuild it")
         return 1
-    return int(model.c_symbol("lane_width")()) if lanes is None else lanes
+    if lanes is None:
+        return 1 if model.ndof > LANES_MAX_NDOF else int(model.c_symbol("lane_width")())
+    return lanes
 
 
 def _batch(model, parameters, torques, y0, options, threads, on_failure, named_runs, lanes=1, outputs=None):
