@@ -387,8 +387,8 @@ def control_torque(model, controller, t, x, xd):
 LANES_MAX_NDOF = 32
 """``lanes=None`` integrates a batch in lanes only for models of at most this many coordinates. The
 lanes assemble I and factor it, also where ``accel`` uses the articulated solve (long arms), and
-that costs O(n^3): 8 runs of the default arm with 8 links x 3 modes (32 coordinates) took the same
-CPU time in 4 lanes as alone, with 10 links (40) 1.37x as long (AMD EPYC, gcc 12.2)."""
+that costs O(n^3): in ``benchmarks/lanes_long_arms.py`` 8 runs of the default arm with 8 links x 3
+modes (32 coordinates) take the same CPU time in 4 lanes as alone, with 10 links (40) 1.29x as long."""
 
 
 def _lane_count(model, lanes):
