@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import cffi
 import numpy as np
 import pytest
 
@@ -144,6 +145,53 @@ def test_each_lanes_failure_is_its_own(model):
         assert str(runs[1]) == str(alone[1]) and len(runs[1].partial.t) == len(alone[1].partial.t) == 1
         for k in (0, 2, 3):                      # the other lanes: as the scalar runs (one run, 3 lanes)
             assert_same_result(runs[k], alone[k])
+
+
+def step_laws(model, jump, fails_after):
+    """Two C laws (cffi callbacks) of the same torque step after `jump` (zero before and at it, so the
+    arm rests and the steps grow tenfold up to the jump); the second also fails (returns 7) at every
+    t > fails_after. Their controllers (which hold the callbacks), breaking at the jump, so that
+    they share a group."""
+    ffi = cffi.FFI()
+    signature = "int(void *, double, const double *, const double *, double *)"
+
+    def torque(t, tau):
+        tau[0], tau[1] = (0.25, 0.05) if t > jump else (0.0, 0.0)
+
+    @ffi.callback(signature)
+    def step(user, t, x, xd, tau):
+        torque(t, tau)
+        return 0
+
+    @ffi.callback(signature)
+    def failing(user, t, x, xd, tau):
+        torque(t, tau)
+        return 7 if t > fails_after else 0
+    return [control.c_law(model, function=law, breakpoints=[jump]) for law in (step, failing)]
+
+
+@pytest.mark.parametrize("method", ["DOP853", "DOPRI5"])
+def test_a_lanes_law_failing_in_a_trial_step_that_others_must_retry_leaves_them_their_retry(model, method):
+    """The first trial step after the jump carries the stepped run's stages to states where the
+    inertia matrix is not positive definite (as the zero-order-hold table from rest does in
+    test_compiled_integrator): its run alone retries it smaller. In the same trial step the failing
+    run's law fails at its first stage, which ends that run alone. In the group, that failure stands
+    and leaves the group; the stepped runs still retry (they used to fail there, at 0.068 s and
+    0.099 s, because one of the failures was not retryable): every lane as its run alone, bit for bit."""
+    stepped, failing = step_laws(model, jump=0.01, fails_after=0.011)
+    controllers = [failing, stepped, failing, stepped]
+    options = dict(method=method, output_rate=200.0, on_failure="return")
+    alone = simulate_batch(model, [model.parameters] * 4, controllers, 0.12, lanes=1, **options)
+    runs = simulate_batch(model, [model.parameters] * 4, controllers, 0.12, lanes=4, **options)
+    assert alone[1].stats.rejected > 0
+    for k in (0, 2):
+        assert isinstance(runs[k], SimulationError) and "the control law returned 7" in str(runs[k])
+        assert str(runs[k]) == str(alone[k]) and runs[k].t == alone[k].t > 0.011
+        np.testing.assert_array_equal(runs[k].state, alone[k].state)
+        assert_same_result(runs[k].partial, alone[k].partial)
+    for k in (1, 3):
+        assert not isinstance(runs[k], SimulationError), str(runs[k])
+        assert_same_result(runs[k], alone[k])
 
 
 def test_a_lane_stopped_by_max_steps_reports_where(model):
