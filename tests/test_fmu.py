@@ -8,6 +8,7 @@ The C and C++ programs that use the emitted header and the FMU's functions are i
 """
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -114,6 +115,22 @@ def test_a_second_export_reuses_the_cached_binary(exported, tmp_path):
     flexarm.export_fmu(model, tmp_path / "again.fmu", progress=messages.append)
     assert any(m.startswith("cache hit") for m in messages)
     assert not any(m.startswith("compiling") for m in messages)
+
+
+def test_the_fmu_compiles_the_models_cold_units_cold(exported, tmp_path):
+    """The FMU's binary compiles the model's translation units as the model's build does: its
+    cold ones (routines accel does not evaluate) with the cold flags (the lowered level), the rest
+    and the FMI wrapper with the given flags; the cold list is in the binary's key."""
+    model, _ = exported(flexarm.default_robot())
+    messages = []
+    flexarm.export_fmu(model, tmp_path / "again.fmu", progress=messages.append)
+    (directory,) = [Path(m.removeprefix("cache hit: ")) for m in messages if m.startswith("cache hit: ")]
+    fmu_manifest = json.loads((directory / "manifest.json").read_text())
+    model_manifest = json.loads((model.info.directory / "manifest.json").read_text())
+    cold = model_manifest["cold_sources"]
+    assert cold and set(cold) < set(model_manifest["sources"])
+    assert fmu_manifest["cold_sources"] == cold == fmu_manifest["key_document"]["key_material"]["cold_sources"]
+    assert not any(name.endswith("_fmi2.c") for name in cold)
 
 
 def _model_identifiers(path) -> tuple[str, str]:

@@ -40,7 +40,7 @@ import cffi
 
 from .loader import load_extension
 
-FORMAT = 2
+FORMAT = 3
 """Version of the build recipe and manifest layout; part of every key. Bump it when either changes."""
 
 MANIFEST = "manifest.json"
@@ -517,7 +517,7 @@ def _read_manifest(target: _Target) -> dict:
     expected = {"format": FORMAT, "key": target.key, "module_name": target.module_name}
     if not isinstance(manifest, dict) or any(manifest.get(k) != v for k, v in expected.items()):
         raise _Stale(f"{MANIFEST} does not describe key {target.key[:16]}")
-    types = {"module_file": str, "header": str, "sources": list, "sha256": dict}
+    types = {"module_file": str, "header": str, "sources": list, "cold_sources": list, "sha256": dict}
     if any(not isinstance(manifest.get(k), t) for k, t in types.items()):
         raise _Stale(f"{MANIFEST} lacks one of {sorted(types)}")
     if manifest["module_file"] not in manifest["sha256"]:
@@ -710,6 +710,7 @@ def _write_manifest(scratch: Path, target: _Target, sources: CSources, module_fi
         "module_file": module_file,
         "header": sources.header_name,
         "sources": [file_name for file_name, _ in sources.sources],
+        "cold_sources": list(sources.cold_sources),
         "sha256": {path.name: _sha256(path) for path in sorted(scratch.iterdir())},
         "key_document": target.key_document,
     }

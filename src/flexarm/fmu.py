@@ -284,13 +284,14 @@ def _number(value: float) -> str:
     return text
 
 
-def _model_files(model) -> tuple[str, str, list[tuple[str, str]]]:
-    """The model's header name, header text and (file name, text) of its translation units."""
+def _model_files(model) -> tuple[str, str, list[tuple[str, str]], tuple[str, ...]]:
+    """The model's header name, header text, (file name, text) of its translation units, and the
+    names of its cold ones (compiled at the lower level, as in the model's build)."""
     directory = model.info.directory
     manifest = json.loads((directory / "manifest.json").read_text())
     header = manifest["header"]
     sources = [(name, (directory / name).read_text()) for name in manifest["sources"]]
-    return header, (directory / header).read_text(), sources
+    return header, (directory / header).read_text(), sources, tuple(manifest["cold_sources"])
 
 
 def _template(name: str) -> str:
@@ -306,7 +307,7 @@ def _guid(model, variables, rtol: float, atol: float) -> str:
 
 def wrapper_source(model, variables, guid: str) -> str:
     """The C of the FMI 2.0 functions of ``model`` (templates/fmu.c.tmpl filled in)."""
-    header_name, _, _ = _model_files(model)
+    header_name = _model_files(model)[0]
     rows = _deflections(model)
     first, modes = [0], []
     for _, _, members in rows:
@@ -341,12 +342,13 @@ def _c_double(value: float) -> str:
 
 
 def fmu_sources(model, variables, guid: str) -> CSources:
-    """Every C file and header of the FMU's binary: the model's and the FMI wrapper."""
-    header_name, header, sources = _model_files(model)
+    """Every C file and header of the FMU's binary: the model's (its cold units cold, as in the
+    model's build) and the FMI wrapper."""
+    header_name, header, sources, cold = _model_files(model)
     wrapper = (identifier(model, guid) + "_fmi2.c", wrapper_source(model, variables, guid))
     headers = tuple((name, _template(name)) for name in FMI_HEADERS)
     return CSources(name=model.robot.name, header_name=header_name, header=header,
-                    sources=(*sources, wrapper), cdef="", headers=headers)
+                    sources=(*sources, wrapper), cdef="", headers=headers, cold_sources=cold)
 
 
 def _units_used(variables) -> list[str]:
@@ -466,7 +468,8 @@ def export_fmu(model, path, *, build_dir=None, options: CompilerOptions | None =
     guid = _guid(model, variables, rtol, atol)
     sources = fmu_sources(model, variables, guid)
     texts = [sources.header, *(t for _, t in sources.sources), *(t for _, t in sources.headers)]
-    material = {"fmu_sources": hashlib.sha256("\0".join(texts).encode()).hexdigest()}
+    material = {"fmu_sources": hashlib.sha256("\0".join(texts).encode()).hexdigest(),
+                "cold_sources": list(sources.cold_sources)}
     root = Path(build_dir) if build_dir is not None else model.info.directory.parent
     built = build_library(f"{model.robot.name}-fmu", identifier(model, guid), material, lambda: sources, root,
                           options, progress)
