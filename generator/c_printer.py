@@ -176,14 +176,23 @@ def hot_routines(chain) -> tuple[str, ...]:
     return ("chain",) if chain is not None else ("dynamics",)
 
 
+def cloned_routines(chain) -> tuple[str, ...]:
+    """The routines whose parts get the AVX2 copies: the hot ones and ``dynamics`` (I and Re), which
+    a prescribed joint's partitioned solve evaluates at every stage on either path. On the articulated
+    path it stays in cold files: its AVX2 copy at -O1 runs as few instructions as at -O3 (10 links x
+    3 modes, a prescribed run: 9 % fewer than without the copy either way) at less than half the
+    compile time."""
+    return (*hot_routines(chain), "dynamics") if chain is not None else hot_routines(chain)
+
+
 FILE_BYTES = 200_000
 """A translation unit of part functions holds parts up to about this size (one part at least): the
 files compile in parallel, the largest first, so none should hold a large share of the work."""
 
 
-def print_routine(prefix: str, routine: Routine, statements_per_part: int, hot: bool = False):
-    """C definitions of one routine: its parts, and the function that calls them in order; a `hot`
-    routine's parts also get the AVX2 copies (see :func:`hot_routines`).
+def print_routine(prefix: str, routine: Routine, statements_per_part: int, clones: bool = False):
+    """C definitions of one routine: its parts, and the function that calls them in order; with
+    `clones` the parts also get the AVX2 copies (see :func:`cloned_routines`).
 
     Returns
     -------
@@ -200,8 +209,8 @@ def print_routine(prefix: str, routine: Routine, statements_per_part: int, hot: 
     for number, chunk in enumerate(chunks):
         signature = _signature(prefix, routine, f"_part{number}")
         body = "\n".join(_part_lines(chunk, slots, printer))
-        clones = f"{prefix}CLONES\n" if hot else ""
-        parts.append((public_declaration(signature), f"{clones}{signature}\n{{\n{body}\n}}\n"))
+        attribute = f"{prefix}CLONES\n" if clones else ""
+        parts.append((public_declaration(signature), f"{attribute}{signature}\n{{\n{body}\n}}\n"))
         calls.append(f"    {prefix}gen_{routine.name}_part{number}({', '.join(call_args)});")
     work = max(len(slots), 1)
     main = (f"{_signature(prefix, routine)}\n{{\n    double w[{work}];\n" + "\n".join(calls) + "\n}\n")
@@ -353,7 +362,8 @@ def print_model(routines: dict, meta: dict, statements_per_part: int = 1500, cha
     all_parts, hot_parts, cold_parts, mains, work = [], [], [], [], 0
     for routine in routines.values():
         hot = routine.name in hot_routines(chain)
-        parts, main, routine_work = print_routine(prefix, routine, statements_per_part, hot)
+        parts, main, routine_work = print_routine(prefix, routine, statements_per_part,
+                                                  routine.name in cloned_routines(chain))
         all_parts += parts
         (hot_parts if hot else cold_parts).extend(definition for _, definition in parts)
         mains.append(main)

@@ -9,6 +9,7 @@ conditioning of the scaled I: a backward-stable solve of a system whose data agr
 by at most about ``cond * 1e-12``.
 """
 import json
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -80,6 +81,25 @@ def test_articulated_accel_equals_assembled_solve(flexible_2link, articulated, r
     model = articulated(robot)
     assert "chain" in routine_ops(model) and "m2" in model.coordinates
     assert_accel_solves(model, model, robot, rng)
+
+
+def test_the_articulated_path_copies_dynamics_for_avx2_too(flexible_2link, articulated):
+    """A prescribed joint's partitioned solve evaluates gen_dynamics (I and Re) at every stage on the
+    articulated path as well: each of its parts gets the AVX2 copies (``<prefix>CLONES``) like
+    gen_chain's, but stays in the cold files (the lowered level), gen_chain's in the hot ones."""
+    model = articulated(flexible_2link)
+    prefix = model.c_prefix
+    manifest = json.loads((model.info.directory / "manifest.json").read_text())
+    texts = {name: (model.info.directory / name).read_text() for name in manifest["sources"]}
+
+    def parts(routine, cloned):
+        """{file name: number of part definitions of routine} (those after the CLONES line)."""
+        pattern = (f"{prefix}CLONES\n" if cloned else "\n") + rf"void {prefix}gen_{routine}_part\d+\("
+        return {name: len(re.findall(pattern, text)) for name, text in texts.items() if re.search(pattern, text)}
+    for routine, files in (("dynamics", set(manifest["cold_sources"])),
+                           ("chain", set(texts) - set(manifest["cold_sources"]))):
+        assert parts(routine, cloned=True) == parts(routine, cloned=False), routine
+        assert parts(routine, cloned=True) and set(parts(routine, cloned=True)) <= files, routine
 
 
 def test_long_arms_take_the_articulated_solve():
