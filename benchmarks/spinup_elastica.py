@@ -19,7 +19,6 @@ import numpy as np
 import flexarm
 from flexarm import constant_torque
 from flexarm.prescribed import spin_up
-from spinup_figure import spinup_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = json.loads((ROOT / "tests" / "data" / "spinup_exudyn.json").read_text())
@@ -30,7 +29,7 @@ _spec.loader.exec_module(elastica)
 
 def main() -> None:
     beam, ramp = REFERENCE["beam"], REFERENCE["profile"]["ramp_time"]
-    model = flexarm.build(spinup_robot(beam, 4, stiffening=True))
+    model = flexarm.build(flexarm.spin_up_beam(4))
     print("| Ω_s rad/s | flexarm, 4 modes, vs FE | second-order elastica, 4 / 6 modes, vs FE | exact elastica, "
           "4 / 6 modes, vs FE | flexarm vs second-order elastica, 4 modes |\n|---:|---:|---:|---:|---:|")
     for key, run in REFERENCE["runs"].items():

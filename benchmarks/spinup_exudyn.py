@@ -39,9 +39,10 @@ from exudyn.itemInterface import (MarkerNodeCoordinate, NodePoint2DSlope1, NodeP
                                   ObjectConnectorCoordinate, SensorNode)
 
 import flexarm
+from flexarm.arms import SPIN_UP_BEAM
 from flexarm.prescribed import spin_up
 
-LENGTH, EA, EI, RHO_A, RHO_I = 10.0, 2.8e7, 1.4e4, 1.2, 6e-4
+LENGTH, EA, EI, RHO_A, RHO_I = (SPIN_UP_BEAM[key] for key in ("length", "EA", "EI", "rho_A", "rho_I"))
 """The beam of Kane, Ryan & Banerjee (1987) [m, N, N m^2, kg/m, kg m]; Cable2D has no rotary inertia."""
 RAMP, T_FINAL, RATE = 15.0, 20.0, 10.0
 """Spin-up time Ts [s], the run's end [s], the stored samples per second [Hz]."""
@@ -105,9 +106,7 @@ def _flexarm_deflection(model, omega, ramp, times):
 
 def study(modes=(4, 6)):
     """Markdown: the convergence table and the amplitude table of the module docstring."""
-    from spinup_figure import spinup_robot
-    beam = {"length": LENGTH, "EA": EA, "EI": EI, "rho_A": RHO_A, "rho_I": RHO_I}
-    models = {m: flexarm.build(spinup_robot(beam, m, True)) for m in modes}
+    models = {m: flexarm.build(flexarm.spin_up_beam(m)) for m in modes}
     lines = ["| Omega_s rad/s | Cable2D elements | h s | peak m | max |d - finest| / peak | "
              + " | ".join(f"flexarm {m} modes: max |diff| / peak" for m in modes) + " |",
              "|---:|---:|---:|---:|---:|" + "---:|" * len(modes)]

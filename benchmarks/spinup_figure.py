@@ -19,20 +19,10 @@ from pathlib import Path
 import numpy as np
 
 import flexarm
-from flexarm import Joint, Link, ModeCounts, Robot, Section, constant_torque
+from flexarm import constant_torque
 from flexarm.prescribed import spin_up
 
 REFERENCE = Path(__file__).resolve().parents[1] / "tests" / "data" / "spinup_exudyn.json"
-
-
-def spinup_robot(beam, modes, stiffening):
-    """The benchmark's beam as a one-link robot with `modes` in-plane (y) modes."""
-    section = Section(E=7e10, G=2.7e10, EA=beam["EA"], EI_y=beam["EI"], EI_z=beam["EI"], GJ=1e4, kGA_y=1e9,
-                      kGA_z=1e9, mass_per_length=beam["rho_A"],
-                      rotary_inertia=(2 * beam["rho_I"], beam["rho_I"], beam["rho_I"]))
-    link = Link(length=beam["length"], section=section, modes=ModeCounts(y=modes), theory="euler-bernoulli")
-    return Robot(name=f"spinup_{modes}{'_stiffened' if stiffening else ''}", joints=(Joint(),), links=(link,),
-                 geometric_stiffening=stiffening)
 
 
 def flexarm_run(model, omega, profile, times):
@@ -51,7 +41,7 @@ def flexarm_run(model, omega, profile, times):
 
 
 def main() -> None:
-    import matplotlib    # the plot extra; imported here so that spinup_robot needs none
+    import matplotlib    # the plot extra
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -59,7 +49,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("out/spinup"))
     args = parser.parse_args()
     reference = json.loads(REFERENCE.read_text())
-    models = {s: flexarm.build(spinup_robot(reference["beam"], args.modes, s)) for s in (False, True)}
+    models = {s: flexarm.build(flexarm.spin_up_beam(args.modes, s)) for s in (False, True)}
     figure, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     for ax, (key, run) in zip(axes, reference["runs"].items()):
         t, fe = np.array(run["t"]), np.array(run["tip_deflection"])

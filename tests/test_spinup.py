@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 import flexarm
-from flexarm import Joint, Link, ModeCounts, Robot, Section, constant_torque
+from flexarm import constant_torque
+from flexarm.arms import SPIN_UP_BEAM
 from flexarm.prescribed import first_bending_frequency, spin_up
 from reference.elastica import kane_spin_up, spin_up_tip_deflection
 
@@ -26,14 +27,14 @@ REFERENCE = json.loads((Path(__file__).parent / "data" / "spinup_exudyn.json").r
 RAMP, T_FINAL = REFERENCE["profile"]["ramp_time"], REFERENCE["profile"]["t_final"]
 
 
-def spinup_beam(name, y_modes=4, **robot_fields):
-    """The beam of the benchmark as a one-link robot (Euler–Bernoulli, in-plane y modes)."""
-    beam = REFERENCE["beam"]
-    section = Section(E=7e10, G=2.7e10, EA=beam["EA"], EI_y=beam["EI"], EI_z=beam["EI"], GJ=1e4, kGA_y=1e9,
-                      kGA_z=1e9, mass_per_length=beam["rho_A"], rotary_inertia=(2 * beam["rho_I"], beam["rho_I"],
-                                                                                 beam["rho_I"]))
-    link = Link(length=beam["length"], section=section, modes=ModeCounts(y=y_modes), theory="euler-bernoulli")
-    return Robot(name=name, joints=(Joint(),), links=(link,), **robot_fields)
+def test_the_packaged_beam_is_the_references_beam():
+    beam = {key: value for key, value in REFERENCE["beam"].items() if key != "note"}
+    assert beam == SPIN_UP_BEAM
+    robot = flexarm.spin_up_beam()
+    section = robot.links[0].section
+    assert (robot.links[0].length, section.EA, section.EI_y, section.mass_per_length, section.rotary_inertia[1]) == \
+        (beam["length"], beam["EA"], beam["EI"], beam["rho_A"], beam["rho_I"])
+    assert robot.links[0].tip_mass == 0.0 and not flexarm.spin_up_beam(stiffening=False).geometric_stiffening
 
 
 def test_reference_is_converged_to_a_small_part_of_its_peak():
@@ -45,7 +46,7 @@ def test_reference_is_converged_to_a_small_part_of_its_peak():
 
 @pytest.mark.parametrize("omega", [6.0, 10.0])
 def test_without_stiffening_the_spin_up_diverges_and_the_warning_says_why(built_model, omega):
-    robot = spinup_beam("spinup_unstiffened")
+    robot = flexarm.spin_up_beam(stiffening=False)
     model = built_model(robot)
     assert first_bending_frequency(robot, 0) == pytest.approx(1.8751040687 ** 2 * np.sqrt(1.4e4 / (1.2 * 1e4)),
                                                               rel=1e-6)
@@ -65,7 +66,7 @@ def test_without_stiffening_the_spin_up_diverges_and_the_warning_says_why(built_
 
 @pytest.fixture(scope="module")
 def stiffened(built_model):
-    return built_model(spinup_beam("spinup_stiffened", geometric_stiffening=True))
+    return built_model(flexarm.spin_up_beam())
 
 
 def _stiffened_run(model, omega):

@@ -4,7 +4,7 @@ Importing flexarm does not import SymPy: SymPy is needed only to generate a mode
 """
 __version__ = "0.1.0"
 
-from .arms import default_arm, deluca_siciliano_arm  # noqa: E402
+from .arms import default_arm, deluca_siciliano_arm, spin_up_beam  # noqa: E402
 from .build import build, load  # noqa: E402
 from .fmu import export_fmu  # noqa: E402
 from .model import Model, ModelEvaluationError  # noqa: E402
@@ -20,4 +20,4 @@ __all__ = ["FAMILIES", "CallableTorque", "DampingRatios", "Joint", "Link", "Mode
            "Robot", "RobotDescriptionError", "Section", "SimulationError", "SimulationResult", "SolverStats",
            "TorqueInput", "TorqueTable", "__version__", "bang_bang", "build", "constant_torque",
            "default_arm", "default_robot", "deluca_siciliano_arm", "export_fmu", "load", "load_robot", "simulate",
-           "sweep"]
+           "spin_up_beam", "sweep"]

@@ -6,12 +6,16 @@ link but the last carries at its tip a motor like link 1's (the default's motor 
 link's tip is free (no payload). Joints beyond the default's repeat its last joint. Each link gets
 ``n_modes`` modes of every active family: by default the families the default arm uses (``y``). The
 rotary-inertia convention is the default's unless another is asked for.
+
+Two reference arms from the literature sit beside them: De Luca and Siciliano's two-link arm and the
+spin-up beam of Kane, Ryan and Banerjee.
 """
 from __future__ import annotations
 
 from dataclasses import replace
 
-from .robot import DELUCA_SICILIANO_PATH, FAMILIES, ModeCounts, Robot, default_robot, load_robot
+from .robot import (DELUCA_SICILIANO_PATH, FAMILIES, Joint, Link, ModeCounts, Robot, Section, default_robot,
+                    load_robot)
 
 
 def default_arm(n_links: int = 2, n_modes: int = 3, families: tuple[str, ...] | None = None,
@@ -67,3 +71,28 @@ def deluca_siciliano_arm(modes: int = 2) -> Robot:
     robot = load_robot(DELUCA_SICILIANO_PATH)
     links = tuple(replace(link, modes=ModeCounts(y=modes)) for link in robot.links)
     return replace(robot, links=links, name=robot.name if modes == 2 else f"{robot.name}-{modes}y")
+
+
+SPIN_UP_BEAM = {"length": 10.0, "EA": 2.8e7, "EI": 1.4e4, "rho_A": 1.2, "rho_I": 6e-4}
+"""The spin-up beam of Kane, Ryan & Banerjee (1987): length [m], axial stiffness EA [N], bending
+stiffness EI [N m^2], mass per length rho A [kg/m], rotary inertia per length rho I [kg m]."""
+
+
+def spin_up_beam(modes: int = 4, stiffening: bool = True) -> Robot:
+    """The spin-up beam of Kane, Ryan & Banerjee (1987), :data:`SPIN_UP_BEAM`, as a one-link robot:
+    ``modes`` in-plane (y) Euler-Bernoulli modes, no tip mass, geometric stiffening on or off.
+
+    Spun up faster than its first bending frequency (3.80 rad/s) along
+    :func:`flexarm.prescribed.spin_up`, it diverges without stiffening (README, "Geometric
+    stiffening"). Only EA, EI, rho A and rho I are the benchmark's; the out-of-plane, torsion and
+    shear values are placeholders that in-plane Euler-Bernoulli modes never use.
+    """
+    if isinstance(modes, bool) or not isinstance(modes, int) or modes < 1:
+        raise ValueError(f"modes must be an integer >= 1, got {modes!r}")
+    beam = SPIN_UP_BEAM
+    section = Section(E=7e10, G=2.7e10, EA=beam["EA"], EI_y=beam["EI"], EI_z=beam["EI"], GJ=1e4, kGA_y=1e9,
+                      kGA_z=1e9, mass_per_length=beam["rho_A"],
+                      rotary_inertia=(2 * beam["rho_I"], beam["rho_I"], beam["rho_I"]))
+    link = Link(length=beam["length"], section=section, modes=ModeCounts(y=modes), theory="euler-bernoulli")
+    return Robot(name=f"spinup_{modes}{'_stiffened' if stiffening else ''}", joints=(Joint(),), links=(link,),
+                 geometric_stiffening=stiffening)
