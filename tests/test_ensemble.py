@@ -182,3 +182,8 @@ def test_bad_lanes_are_named(model):
         simulate_batch(model, [model.parameters], TABLE, 0.1, lanes=3)
     with pytest.raises(ValueError, match="lanes must be 1, 2 or 4, got 8"):
         model.accel_batch(np.zeros((1, model.ndof)), np.zeros((1, model.ndof)), np.zeros((1, 2)), lanes=8)
+    for lanes in (4.0, True):    # equal to 4 and 1 in Python, but no lane count: they reached cffi before
+        with pytest.raises(ValueError, match=f"lanes must be None, 1, 2 or 4, got {lanes!r}"):
+            simulate_batch(model, [model.parameters], TABLE, 0.1, lanes=lanes)
+        with pytest.raises(ValueError, match=f"lanes must be 1, 2 or 4, got {lanes!r}"):
+            model.accel_batch(np.zeros((1, model.ndof)), np.zeros((1, model.ndof)), np.zeros((1, 2)), lanes=lanes)

@@ -165,6 +165,7 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
     threads = _thread_count(threads, on_failure)
     prescriptions = _prescriptions(model, prescribed, torques)
     outputs = _batch_outputs(model, outputs, items, parameters)
+    _check_lanes(lanes)
     if any(p is not None for p in prescriptions):
         if lanes not in (None, 1):
             raise ValueError(f"simulate_batch: prescribed runs are integrated one at a time: lanes must be "
@@ -391,11 +392,17 @@ that costs O(n^3): 8 runs of the default arm with 8 links x 3 modes (32 coordina
 CPU time in 4 lanes as alone, with 10 links (40) 1.37x as long (AMD EPYC, gcc 12.2)."""
 
 
+def _check_lanes(lanes):
+    """Refuse a lane count other than None, 1, 2 or 4; 4.0 or True would name no C function."""
+    if lanes is not None and (isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer))
+                              or lanes not in (1, 2, 4)):
+        raise ValueError(f"lanes must be None, 1, 2 or 4, got {lanes!r}")
+
+
 def _lane_count(model, lanes):
     """The checked number of lanes of a batch: `lanes`, or None: the CPU's widest, or 1 for a model of
     more than :data:`LANES_MAX_NDOF` coordinates or an extension that predates the ensembles."""
-    if lanes is not None and lanes not in (1, 2, 4):
-        raise ValueError(f"lanes must be None, 1, 2 or 4, got {lanes!r}")
+    _check_lanes(lanes)
     if not hasattr(model.lib, model.c_prefix + "lane_width"):
         if lanes not in (None, 1):
             raise ValueError(f"lanes = {lanes}: this model's extension was built without the ensemble "

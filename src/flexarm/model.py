@@ -230,7 +230,7 @@ class Model:
         same values; 1: state by state.
 
         Raises ModelEvaluationError naming the first state that fails; no partial output."""
-        if lanes not in (1, 2, 4):
+        if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes not in (1, 2, 4):
             raise ValueError(f"lanes must be 1, 2 or 4, got {lanes!r}")
         x, xd = _as_rows(x, self.ndof, "x"), _as_rows(xd, self.ndof, "xd")
         tau = _as_rows(tau, self.n_links, "tau")
