@@ -329,6 +329,22 @@ def test_a_batch_with_prescribed_joints_equals_the_single_runs_bit_for_bit(model
     assert np.abs(batch[0].x - batch[1].x).max() > 1e-3     # the runs differ
 
 
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_a_start_off_the_profile_is_refused_not_overwritten(model, integrator):
+    """x0 or xd0 that put a prescribed joint elsewhere than its profile at t = 0 used to be replaced by
+    the profile's values without a word; a start on the profile is taken."""
+    zero, profile = constant_torque([0.0, 0.0]), {2: quintic_move(0.2, 0.5, 0.05)}
+    x0 = np.zeros(model.ndof)
+    with pytest.raises(ValueError, match=r"prescribed: x0 gives q2 = 0.0, but joint 2's profile starts at 0.2"):
+        flexarm.simulate(model, zero, 0.01, x0=x0, prescribed=profile, integrator=integrator)
+    xd0 = np.zeros(model.ndof)
+    xd0[model.joint_indices[1]] = 1.0
+    with pytest.raises(ValueError, match=r"prescribed: xd0 gives q2_dot = 1.0, but joint 2's profile starts at 0.0"):
+        flexarm.simulate(model, zero, 0.01, xd0=xd0, prescribed=profile, integrator=integrator)
+    x0[model.joint_indices[1]] = 0.2
+    assert flexarm.simulate(model, zero, 0.01, x0=x0, prescribed=profile, integrator=integrator).x[0, model.joint_indices[1]] == 0.2
+
+
 def test_a_batch_prescription_names_its_run(model):
     from flexarm.compiled_integrator import simulate_batch
     parameters, torque = [model.parameters] * 2, constant_torque([0.0, 0.0])
@@ -339,6 +355,9 @@ def test_a_batch_prescription_names_its_run(model):
         simulate_batch(model, parameters, torque, 0.1, prescribed=[{1: spin_up(1.0, 1.0)}, {3: spin_up(1.0, 1.0)}])
     with pytest.raises(ValueError, match=r"prescribed: joint 3 is unknown"):
         simulate_batch(model, parameters, torque, 0.1, prescribed={3: spin_up(1.0, 1.0)})
+    with pytest.raises(ValueError, match=r"prescribed: x0s\[1\] gives q1 = 0.3, but joint 1's profile starts at 0.0"):
+        simulate_batch(model, parameters, torque, 0.1, x0s=[np.zeros(model.ndof), np.full(model.ndof, 0.3)],
+                       prescribed={1: spin_up(1.0, 1.0)})
 
 
 # ---- sim-arm --prescribe -------------------------------------------------------------------------

@@ -34,7 +34,7 @@ from .integration import (check_options, initial_state, positive_integer, real_a
                           simulation_error)
 from .kinematics import KIND_FLAGS, channels_of_values, output_columns, sample_outputs
 from .parameters import parameter_values
-from .prescribed import SPIN_UP, check_prescription
+from .prescribed import SPIN_UP, check_prescription, check_start
 from .results import SolverStats
 from .robot import Robot, RobotDescriptionError, require_robot
 from .sensors import StrainGauges
@@ -164,6 +164,8 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
                             min_step=min_step, max_steps=max_steps, h=h, step_control=step_control)
     threads = _thread_count(threads, on_failure)
     prescriptions = _prescriptions(model, prescribed, torques)
+    for k, prescription in enumerate(prescriptions):
+        check_start(model, prescription, y0[k], (x0s is not None, xd0s is not None), (f"x0s[{k}]", f"xd0s[{k}]"))
     outputs = _batch_outputs(model, outputs, items, parameters)
     _check_lanes(lanes)
     if any(p is not None for p in prescriptions):

@@ -241,6 +241,26 @@ def check_prescription(model, prescribed, torque, integrator):
     return prescription
 
 
+def check_start(model, prescription, y0, given, where=("x0", "xd0")):
+    """Refuse an initial state that puts a prescribed joint off its profile at t = 0: the run starts
+    the joint on its profile, so such an x0 or xd0 entry would be overwritten, not used. ``given`` says
+    which of x0, xd0 the caller gave (a default start is rest, which the profile may leave);
+    ``where`` names them in the message."""
+    if prescription is None:
+        return
+    q, qd, _ = prescription.at(0.0)
+    for name, supplied, offset, start in (("", given[0], 0, q), ("_dot", given[1], model.ndof, qd)):
+        if not supplied:
+            continue
+        for joint, index, value in zip(prescription.joints, prescription.indices, start):
+            entry = float(y0[offset + index])
+            if not np.isclose(entry, value, rtol=1e-12, atol=1e-12):
+                label = where[0] if offset == 0 else where[1]
+                raise ValueError(f"prescribed: {label} gives q{joint}{name} = {entry!r}, but joint {joint}'s "
+                                 f"profile starts at {float(value)!r}; a prescribed joint starts on its profile, "
+                                 f"so give {label} that value there (or leave {label.split('[')[0]} out)")
+
+
 def _check_no_torque(model, prescription, torque):
     """A prescribed joint's torque is an output: a torque input must give it 0 (a table at every knot,
     any other input at t = 0 and at every evaluation, :func:`torque_free`)."""

@@ -20,7 +20,8 @@ import numpy as np
 from . import compiled_integrator
 from .kinematics import sample_outputs, with_kinematics
 from .control import Controller
-from .prescribed import ProfileError, check_prescription, constrained_accel, torque_free, warn_spin_rate
+from .prescribed import (ProfileError, check_prescription, check_start, constrained_accel, torque_free,
+                         warn_spin_rate)
 from .integration import SimulationError  # noqa: F401  (re-exported: flexarm.simulate.SimulationError)
 from .integration import (check_options, initial_state, joint_torque_limits, result, sample_width,
                           simulation_error)
@@ -129,6 +130,7 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method=None, integrat
                             jacobian=jacobian)
     y0 = initial_state(model, x0, xd0)
     prescription = check_prescription(model, prescribed, torque, options.integrator)
+    check_start(model, prescription, y0, (x0 is not None, xd0 is not None))
     if options.integrator == "compiled":
         return _warned(model, compiled_integrator.run, model, torque, y0, options, prescription,
                        sample_outputs(outputs))
