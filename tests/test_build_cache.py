@@ -165,6 +165,19 @@ def test_load_names_a_build_directory_of_another_flexarm_version(built_model, tm
         flexarm.load(copy)
 
 
+@pytest.mark.parametrize("damaged", ["manifest.json", "model.json"])
+def test_load_names_a_truncated_json_file_of_a_build_directory(built_model, tmp_path, damaged):
+    """An empty or cut-off manifest.json or model.json (an interrupted copy) used to raise a bare
+    JSONDecodeError naming no file; now a ValueError names the file and says to rebuild."""
+    copy = tmp_path / "cut"
+    shutil.copytree(built_model(SMALL).info.directory, copy)
+    text = (copy / damaged).read_text()
+    (copy / damaged).write_text(text[:len(text) // 2])
+    with pytest.raises(ValueError, match=rf"cut/{damaged}: not valid JSON \(.*\): a damaged build directory; "
+                                         r"rebuild it with flexarm.build or gen-arm$"):
+        flexarm.load(copy)
+
+
 def test_gen_arm_summary_and_standalone_c(tmp_path, capsys):
     assert gen_arm(["--links", "2", "--modes", "1", "--out", str(tmp_path / "b"), "--emit-c",
                     str(tmp_path / "c"), "--quiet"]) == 0

@@ -187,12 +187,15 @@ def load(path: str | Path, robot: Robot | None = None) -> Model:
     manifest_file = directory / "manifest.json"
     if not manifest_file.is_file():
         raise FileNotFoundError(f"{directory} is not a flexarm build directory (no manifest.json)")
-    manifest = json.loads(manifest_file.read_text())
-    built_format = manifest["key_document"]["toolchain"].get("format")
+    manifest = _stored_json(manifest_file)
+    try:
+        built_format = manifest["key_document"]["toolchain"].get("format")
+    except (KeyError, TypeError, AttributeError):
+        built_format = None
     if built_format != FORMAT:
         raise ValueError(f"{directory} was built by another version of flexarm (build format "
                          f"{built_format}, this one reads {FORMAT}): rebuild it with flexarm.build or gen-arm")
-    stored_data = json.loads((directory / MODEL_FILE).read_text())
+    stored_data = _stored_json(directory / MODEL_FILE)
     stored = robot_from_json(stored_data["robot"])
     structure = structure_of(stored)
     if structure.as_dict() != manifest["key_document"]["key_material"]["structure"]:
@@ -200,3 +203,16 @@ def load(path: str | Path, robot: Robot | None = None) -> Model:
     ffi, lib = load_extension(directory)
     info = BuildInfo(directory, manifest["key"], compiled=False, op_count=sum(stored_data["op_count"].values()))
     return Model(robot or stored, structure, ffi, lib, c_prefix(stored.name), info)
+
+
+def _stored_json(file: Path):
+    """A build directory's JSON file, or a ValueError naming it: an empty or truncated file (an
+    interrupted copy, a full disk) is a broken build, not a JSONDecodeError without a file name."""
+    try:
+        return json.loads(file.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{file.parent} is not a complete flexarm build directory (no {file.name}): "
+                                "rebuild it with flexarm.build or gen-arm") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"{file}: not valid JSON ({error}): a damaged build directory; rebuild it with "
+                         "flexarm.build or gen-arm") from None
