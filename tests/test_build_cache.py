@@ -215,6 +215,16 @@ def test_gen_arm_reports_a_bad_robot_file(tmp_path, capsys):
     assert "arm.toml: links[1].lenght: unknown key 'lenght' (did you mean 'length'?)" in capsys.readouterr().err
 
 
+def test_gen_arm_reports_an_unusable_build_directory(tmp_path, capsys):
+    """--out under a regular file (like a read-only one) used to end in an OSError's traceback."""
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert gen_arm(["--links", "1", "--modes", "1", "--out", str(blocker / "build"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gen-arm: error: ") and f"Not a directory: '{blocker / 'build'}'" in err
+    assert "Traceback" not in err
+
+
 @pytest.mark.parametrize("options, named", [
     (["--links", "4"], "--links"),
     (["--modes", "0"], "--modes"),

@@ -212,21 +212,21 @@ def main(argv: list[str] | None = None) -> int:
         options = _compiler_options(args)
         model = build(robot, build_dir=args.out, options=options, progress=_progress(args.quiet),
                       jacobians=args.jacobians)
-    except (RobotDescriptionError, ValueError, CompilerError) as error:
+    except (RobotDescriptionError, ValueError, CompilerError, OSError) as error:
         print(f"gen-arm: error: {error}", file=sys.stderr)
         return 2
     print(summary(model))
-    if args.emit_c is not None:
-        written = _emit_c(model, args.emit_c)
-        print(f"standalone C {', '.join(str(p) for p in written)}")
-    if args.fmu is not None:
-        from .fmu import export_fmu
-        try:
+    try:
+        if args.emit_c is not None:
+            written = _emit_c(model, args.emit_c)
+            print(f"standalone C {', '.join(str(p) for p in written)}")
+        if args.fmu is not None:
+            from .fmu import export_fmu
             export_fmu(model, args.fmu, options=options, progress=_progress(args.quiet))
-        except CompilerError as error:
-            print(f"gen-arm: error: {error}", file=sys.stderr)
-            return 2
-        print(f"FMU          {args.fmu}")
+            print(f"FMU          {args.fmu}")
+    except (CompilerError, OSError) as error:
+        print(f"gen-arm: error: {error}", file=sys.stderr)
+        return 2
     return 0
 
 
