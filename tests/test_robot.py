@@ -408,6 +408,8 @@ BAD = [
     (_set(("joints", 1, "gear_ratio"), 0), "joints[2].gear_ratio: must be a positive number, got 0.0"),
     (_set(("joints", 1, "gear_ratio"), -50.0),
      "joints[2].gear_ratio: must be a positive number, got -50.0"),
+    (_set(("joints", 1, "gear_ratio"), 50.0), "joints[2].gear_ratio: a gear ratio (50.0) acts only through "
+     "a rotor (the torque is the joint-side torque): give rotor_inertia > 0, or leave gear_ratio at 1"),
     (_set(("joints", 0, "coulomb_velocity"), 0.0),
      "joints[1].coulomb_velocity: must be a positive number, got 0.0"),
     (_set(("joints", 0, "viscous_friction"), -1e-3),
@@ -565,6 +567,8 @@ BAD_PYTHON = [
      "rest, not fall as a Stribeck curve does (0: no Stribeck effect)"),
     (lambda: Joint(rotor_inertia=1e-4, joint_stiffness=math.nan),
      "Joint: joint_stiffness: must be a finite number, got nan"),
+    (lambda: Joint(gear_ratio=100.0), "Joint: gear_ratio: a gear ratio (100.0) acts only through a rotor (the "
+     "torque is the joint-side torque): give rotor_inertia > 0, or leave gear_ratio at 1"),
     (lambda: Joint(joint_stiffness=10.0), "Joint: joint_stiffness: an elastic joint (joint_stiffness > 0) "
      "needs a rotor on its motor side: give rotor_inertia > 0"),
     (lambda: Joint(rotor_inertia=1e-4, joint_damping=0.2), "Joint: joint_damping: joint damping acts in "

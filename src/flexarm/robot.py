@@ -164,7 +164,8 @@ class Joint:
     output, at the motor angle m_i (the rotor angle over N, a coordinate of its own right after q_i),
     drives the link through a torsion spring k (m_i - q_i) and a damper ``joint_damping`` c
     (m_i_dot - q_i_dot). The torque and the friction then act on m_i. An elastic joint needs a rotor
-    (the motor side has no inertia otherwise); damping without stiffness is an error.
+    (the motor side has no inertia otherwise); damping without stiffness is an error, and so is a gear
+    ratio other than 1 without a rotor (it would change nothing).
     """
 
     alpha: float = 0.0   # twist [rad]
@@ -188,6 +189,10 @@ class Joint:
             raise where.key("joint_stiffness").error(
                 "an elastic joint (joint_stiffness > 0) needs a rotor on its motor side: give "
                 "rotor_inertia > 0")
+        if self.gear_ratio != 1.0 and not self.has_rotor:
+            raise where.key("gear_ratio").error(
+                f"a gear ratio ({self.gear_ratio!r}) acts only through a rotor (the torque is the joint-side "
+                f"torque): give rotor_inertia > 0, or leave gear_ratio at 1")
         if self.has_stribeck and self.stribeck_friction < self.coulomb_friction:
             raise where.key("stribeck_friction").error(
                 f"the breakaway torque must be at least coulomb_friction ({self.coulomb_friction!r}), "
