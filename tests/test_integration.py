@@ -71,7 +71,7 @@ BAD_OPTIONS = [
     ({"max_step": "0.1"}, TypeError, r"max_step must be a number > min_step = 0.0 \(inf for no limit\) "
                                      r"\[s\], got '0.1' \(a str\)"),
     ({"max_step": 0.0}, ValueError, r"max_step must be a number > min_step = 0.0"),
-    ({"max_steps": 0}, ValueError, r"max_steps must be a positive integer, got 0 \(a int\)"),
+    ({"max_steps": 0}, ValueError, r"max_steps must be a positive integer, got 0 \(an int\)"),
     ({"max_steps": "10"}, TypeError, r"max_steps must be a positive integer, got '10' \(a str\)"),
     ({"t_eval": [0.0, 0.05, 0.2]}, ValueError, r"t_eval must lie within \[0, t_final = 0.1\] s, got times "
                                                r"from 0.0 to 0.2 s"),

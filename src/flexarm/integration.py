@@ -358,7 +358,8 @@ def describe(value):
             items = value
         names = sorted({type(item).__name__ for item in items})
         kind += f" of {', '.join(names)}" if names else ""
-    return f"{text} (a {kind})"
+    article = "an" if kind[0].lower() in "aeiou" else "a"
+    return f"{text} ({article} {kind})"
 
 
 def is_real(value):
