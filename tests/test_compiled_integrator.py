@@ -389,6 +389,10 @@ def test_bad_tables_and_batches_are_named(model):
                                          rf"array of shape \({count},\) \(layout model.parameter_names\), "
                                          rf"got shape \(3,\)"):
         simulate_batch(model, [np.zeros(3)], TABLES["smooth bang-bang"], 0.1)
+    for single in (model.robot, model.parameters, 3):   # one run not in a list: a bare TypeError before
+        with pytest.raises(TypeError, match=r"robots_or_parameter_arrays: expected a sequence with one Robot or "
+                                            r"parameter array per run, got .* \(an? \w+.*\); for one run, pass \[it\]"):
+            simulate_batch(model, single, TABLES["smooth bang-bang"], 0.1)
     with pytest.raises(ValueError, match="threads must be a positive integer, got 0"):
         simulate_batch(model, [model.parameters], TABLES["smooth bang-bang"], 0.1, threads=0)
     with pytest.raises(ValueError, match="on_failure must be 'raise' or 'return'"):

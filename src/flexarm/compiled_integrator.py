@@ -30,7 +30,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from .control import Controller, UserLaw, law_failure
-from .integration import (check_options, initial_state, positive_integer, real_array, result,
+from .integration import (check_options, describe, initial_state, positive_integer, real_array, result,
                           simulation_error)
 from .kinematics import KIND_FLAGS, channels_of_values, output_columns, sample_outputs
 from .parameters import parameter_values
@@ -154,7 +154,7 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
     -------
     list of SimulationResult (or SimulationError with ``on_failure="return"``), length N
     """
-    items = list(robots_or_parameter_arrays)
+    items = _runs(robots_or_parameter_arrays)
     parameters = _parameter_rows(model, items)
     n = len(parameters)
     torques = _torques(torques, n, model)
@@ -644,6 +644,17 @@ def _robot_parameters(model, robot, where):
     except RobotDescriptionError as error:
         raise RobotDescriptionError(f"{where}: {error}") from error
     return parameter_values(robot, model.structure)
+
+
+def _runs(robots_or_parameter_arrays):
+    """The batch's runs as a list; one Robot, one parameter array or a number is refused by name (a
+    single array would otherwise be taken for runs of one number each)."""
+    value = robots_or_parameter_arrays
+    if isinstance(value, (Robot, str, bytes)) or np.ndim(value) == 1 and not isinstance(value, (list, tuple)) \
+            or not hasattr(value, "__iter__"):
+        raise TypeError(f"robots_or_parameter_arrays: expected a sequence with one Robot or parameter array "
+                        f"per run, got {describe(value)}; for one run, pass [it]")
+    return list(value)
 
 
 def _parameter_rows(model, items):
