@@ -17,6 +17,7 @@ import pytest
 
 import flexarm
 from conftest import BUILD_DIR
+from flexarm import ModeCounts
 from flexarm.experiment import PEAKS
 from flexarm.sweep import BangBang, Normal, PDMove, SweepError, Uniform, local_cluster, sweep
 
@@ -167,6 +168,23 @@ def test_pd_gains_and_initial_states_are_variables(arm, client):
         result = flexarm.simulate(model, controller, T_FINAL, x0=x0, integrator="compiled", **OPTIONS)
         assert row.final_q2 == result.q[-1, 1]
         assert row.settling_time_1 == flexarm.control.settling_time(result.t, result.q[:, 0] - 0.3, 0.01)
+
+
+def test_a_mode_count_sweep_starts_each_structure_at_rest():
+    """A sweep over a mode count used to be refused ('give no initial state ...') although none was
+    given: the rest start had the base structure's size. Each run now equals the compiled run of its
+    own build bit for bit; a given x0 is still refused there."""
+    robot, torque = flexarm.default_arm(1, 0), BangBang((0.1,), ((0.05, 0.1),))
+    settings = dict(build_dir=BUILD_DIR, scheduler="threads", outputs=("final_angle",), **OPTIONS)
+    table = sweep(robot, torque, 0.15, grid={"links[1].modes.y": [0, 1]}, **settings)
+    assert table["error"].isna().all()
+    for count, final in zip(table["links[1].modes.y"], table["final_q1"]):
+        arm = replace(robot, links=(replace(robot.links[0], modes=ModeCounts(y=count)),))
+        alone = flexarm.simulate(flexarm.build(arm, build_dir=BUILD_DIR), flexarm.bang_bang((0.1,), ((0.05, 0.1),)),
+                                 0.15, integrator="compiled", **OPTIONS)
+        assert final == alone.q[-1, 0]
+    with pytest.raises(SweepError, match="a structural variable changed the coordinates; give no initial state"):
+        sweep(robot, torque, 0.15, grid={"links[1].modes.y": [0, 1]}, x0=[0.1], **settings)
 
 
 BAD = [

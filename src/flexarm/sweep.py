@@ -453,9 +453,12 @@ def plan(robot, torque, t_final, *, grid=None, random=None, n_samples=None, seed
         first = runs[numbers[0]][0]
         model = base_model if _structure_key(first) == _structure_key(robot) else \
             build(first, build_dir=build_dir, options=options, progress=progress)
-        if not all(runs[k][2].size == 2 * model.ndof for k in numbers):
-            raise SweepError("x0, xd0: a structural variable changed the coordinates; give no initial "
-                             "state with a sweep over the mode counts")
+        for k in numbers:
+            if runs[k][2].size != 2 * model.ndof:
+                if x0 is not None or xd0 is not None or any(p.startswith(("x0.", "xd0.")) for p in cases[k]):
+                    raise SweepError("x0, xd0: a structural variable changed the coordinates; give no "
+                                     "initial state with a sweep over the mode counts")
+                runs[k] = (*runs[k][:2], np.zeros(2 * model.ndof))    # rest, in this structure's coordinates
         _check_torques(model, [runs[k][1] for k in numbers])
         for begin in range(0, len(numbers), chunk_size):
             part = numbers[begin:begin + chunk_size]
