@@ -204,6 +204,10 @@ BAD = [
     ({"random": {"payload.mass": Uniform(0.2, 0.1)}, "n_samples": 4}, r"low must be < high"),
     ({"grid": {"payload.mass": [0.1]}, "outputs": ("peak",)}, r"outputs: unknown \['peak'\]"),
     ({"grid": {"payload.mass": [0.1]}, "outputs": ("residual_vibration",)}, "needs residual_after"),
+    ({"grid": {"payload.mass": [0.1]}, "outputs": ("residual_vibration",), "residual_after": 1.0},
+     r"residual_after: must be a time in \[0, t_final = 0.3\] s, got 1.0"),       # all NaN before
+    ({"grid": {"payload.mass": [0.1]}, "outputs": ("residual_vibration",), "residual_after": -0.1},
+     r"residual_after: must be a time in \[0, t_final = 0.3\] s, got -0.1"),
 ]
 
 

@@ -320,7 +320,7 @@ def run_outputs(result, outputs, settings, target=None):
     return row
 
 
-def _check_outputs(outputs, residual_after, band, family):
+def _check_outputs(outputs, residual_after, band, family, t_final):
     """The outputs' names and settings, checked."""
     outputs = (outputs,) if isinstance(outputs, str) else tuple(outputs)
     unknown = [name for name in outputs if name not in OUTPUTS]
@@ -330,6 +330,11 @@ def _check_outputs(outputs, residual_after, band, family):
     if "residual_vibration" in outputs and residual_after is None:
         raise SweepError("outputs: residual_vibration needs residual_after, the time [s] from which "
                          "the vibration counts as residual")
+    end = t_final if isinstance(t_final, (int, float)) and t_final > 0 else math.inf   # t_final: checked later
+    if residual_after is not None and not (isinstance(residual_after, (int, float)) and not isinstance(
+            residual_after, bool) and 0.0 <= residual_after <= end):
+        raise SweepError(f"residual_after: must be a time in [0, t_final = {t_final!r}] s, got {residual_after!r} "
+                         "(after t_final there is no sample, and residual_vibration would be NaN)")
     if not (isinstance(band, (int, float)) and band > 0):
         raise SweepError(f"band: the settling band must be a positive angle [rad], got {band!r}")
     return outputs, {"residual_after": residual_after, "band": float(band), "family": family}
@@ -433,7 +438,7 @@ def plan(robot, torque, t_final, *, grid=None, random=None, n_samples=None, seed
     """
     robot = require_robot(robot, "sweep()")
     torque = _check_torque(torque)
-    outputs, settings = _check_outputs(outputs, residual_after, band, family)
+    outputs, settings = _check_outputs(outputs, residual_after, band, family, t_final)
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
         raise SweepError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     cases, paths = _cases(grid, random, n_samples, seed)
