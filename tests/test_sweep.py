@@ -206,6 +206,8 @@ BAD = [
     ({"grid": {"payload.mass": [0.1]}, "outputs": ("residual_vibration",)}, "needs residual_after"),
     ({"grid": {"payload.mass": [0.1]}, "outputs": ("residual_vibration",), "residual_after": 1.0},
      r"residual_after: must be a time in \[0, t_final = 0.3\] s, got 1.0"),       # all NaN before
+    ({"grid": {"payload.mass": [0.1]}, "rtoll": 1e-6},          # a TypeError of check_options() before
+     r"unknown option 'rtoll': the integration options are method, t_eval, output_rate, rtol, atol"),
     ({"grid": {"payload.mass": [0.1]}, "outputs": ("residual_vibration",), "residual_after": -0.1},
      r"residual_after: must be a time in \[0, t_final = 0.3\] s, got -0.1"),
 ]

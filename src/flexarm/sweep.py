@@ -429,6 +429,11 @@ def _check_torques(model, torques):
             raise SweepError(f"torque {torque!r}: {error}") from None
 
 
+INTEGRATION_OPTIONS = ("method", "t_eval", "output_rate", "rtol", "atol", "max_step", "min_step", "max_steps", "h",
+                       "step_control")
+"""The keyword arguments of a sweep passed on to every run's compiled integration."""
+
+
 def plan(robot, torque, t_final, *, grid=None, random=None, n_samples=None, seed=0, x0=None, xd0=None,
          outputs=("peak_tip_deflection",), residual_after=None, band=math.radians(0.05), family="y",
          chunk_size=64, build_dir="build", options=None, progress=None, **integration):
@@ -442,6 +447,10 @@ def plan(robot, torque, t_final, *, grid=None, random=None, n_samples=None, seed
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
         raise SweepError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     cases, paths = _cases(grid, random, n_samples, seed)
+    unknown = sorted(set(integration) - set(INTEGRATION_OPTIONS))
+    if unknown:
+        raise SweepError(f"unknown option {unknown[0]!r}: the integration options are "
+                         f"{', '.join(INTEGRATION_OPTIONS)} (as flexarm.simulate's, compiled integrator)")
     base_model = build(robot, build_dir=build_dir, options=options, progress=progress)
     check_options("compiled", 2 * base_model.ndof, t_final, **integration)
     coordinates = list(base_model.coordinates)
