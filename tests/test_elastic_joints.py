@@ -154,6 +154,20 @@ def test_energy_balance_with_elastic_joints(flexible_2link, built_model):
     assert np.max(np.abs(energy - energy[0] - (work - friction - joint_damping - damping))) < 1e-6 * scale
 
 
+def test_the_drawn_arm_of_elastic_joints_ends_at_the_compiled_tips(flexible_2link, built_model, rng):
+    """flexarm.drawing took every coordinate of a link after its joint angle for a mode, so an elastic
+    joint's motor angle made the figures (sim-arm modes, pictures) fail with 'shape-mismatch for sum'."""
+    from flexarm.drawing import ArmGeometry
+    model = built_model(elastic(flexible_2link))
+    geometry = ArmGeometry(model)
+    for _ in range(3):
+        x = rng.normal(size=model.ndof) * 0.02
+        x[list(model.joint_indices)] = rng.uniform(-2, 2, model.n_links)
+        x[list(model.motor_indices)] = rng.uniform(-2, 2, model.n_links)   # no bearing on the shape
+        tips = np.array([points[-1] for points in geometry.links(x)])
+        np.testing.assert_allclose(tips, model.tip_positions(x), rtol=0, atol=1e-13)
+
+
 def test_coordinates_and_torque_rows_of_elastic_joints(flexible_2link, built_model, rng):
     """m_i follows q_i; the torque acts on m_i only (d Re / d tau is 1 there and 0 elsewhere)."""
     model = built_model(elastic(flexible_2link, joints=(1,), friction=False, limit=False))

@@ -25,8 +25,9 @@ class ArmGeometry:
         self._integrals = robot_integrals(robot)
         self._eta = [np.linspace(0.0, link.length, n_points) for link in robot.links]
         self._shapes = [self._sampled(integrals, eta) for integrals, eta in zip(self._integrals, self._eta)]
-        self._modes = [np.flatnonzero(np.array(model.coordinate_links) == i + 1)[1:]
-                       for i in range(model.n_links)]
+        links, families = np.array(model.coordinate_links), np.array(model.coordinate_families)
+        modal = ~np.isin(families, ("joint", "motor"))     # an elastic joint's motor angle is no mode
+        self._modes = [np.flatnonzero((links == i + 1) & modal) for i in range(model.n_links)]
 
     @staticmethod
     def _sampled(integrals, eta):
