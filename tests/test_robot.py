@@ -734,3 +734,10 @@ def test_the_documented_example_loads(tmp_path):
     s = robot.links[0].section
     assert s.EI_y == s.EI_z
     assert s.GJ == pytest.approx(27e9 * 0.1408333333 * 0.04**4, rel=1e-9)
+
+
+def test_default_arm_takes_a_family_name_as_one_family():
+    """A string was iterated letter by letter: 'yz' gave y and z modes, 'torsion' an unknown family 't'."""
+    assert flexarm.default_arm(1, 2, "torsion").links[0].modes == ModeCounts(torsion=2)
+    with pytest.raises(ValueError, match=r"unknown mode families \['yz'\]: choose from y, z, torsion, axial"):
+        flexarm.default_arm(1, 2, "yz")

@@ -24,8 +24,9 @@ def default_arm(n_links: int = 2, n_modes: int = 3, families: tuple[str, ...] | 
         Number of links, at least 1.
     n_modes : int
         Modes of each active family on every link; 0 gives the rigid arm.
-    families : tuple of str, optional
-        Active families, a subset of ``FAMILIES``; default: those the embedded arm uses.
+    families : tuple of str, or str, optional
+        Active families, a subset of ``FAMILIES`` (a string is one family's name); default: those the
+        embedded arm uses.
     rotary_inertia : str, optional
         One of :data:`flexarm.robot.ROTARY_INERTIA`; default: the embedded arm's.
     """
@@ -34,6 +35,8 @@ def default_arm(n_links: int = 2, n_modes: int = 3, families: tuple[str, ...] | 
         raise ValueError(f"n_links must be an integer >= 1, got {n_links!r}")
     if isinstance(n_modes, bool) or not isinstance(n_modes, int) or n_modes < 0:
         raise ValueError(f"n_modes must be an integer >= 0, got {n_modes!r}")
+    if isinstance(families, str):       # one family's name, not its letters ('yz' was y and z, 'torsion' an error)
+        families = (families,)
     active = families if families is not None else tuple(f for f, c in base.links[0].modes.items() if c)
     unknown = [f for f in active if f not in FAMILIES]
     if unknown:
