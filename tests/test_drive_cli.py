@@ -24,6 +24,19 @@ def test_a_drive_spec_sets_every_joint_or_one():
     assert (first.alpha, first.d, first.theta0) == (robot.joints[0].alpha, robot.joints[0].d, robot.joints[0].theta0)
 
 
+def test_drive_specs_are_checked_together_not_one_by_one():
+    """A gear ratio or a joint spring needs a rotor; given in a later --drive than the rotor, they used
+    to be refused at the first SPEC. A later SPEC's value still wins."""
+    robot = default_arm(2, 1)
+    together = cli.with_drive_options(robot, ["gear_ratio=100,rotor_inertia=1e-6,joint_stiffness=50"])
+    assert cli.with_drive_options(robot, ["gear_ratio=100", "joint_stiffness=50", "rotor_inertia=1e-6"]) == together
+    assert cli.with_drive_options(robot, ["gear_ratio=100,rotor_inertia=1e-6", "joint=2,gear_ratio=20"]).joints[1] \
+        == cli.with_drive_options(robot, ["rotor_inertia=1e-6", "joint=1,gear_ratio=100", "joint=2,gear_ratio=20"]).joints[1]
+    with pytest.raises(ValueError, match=r"^--drive 'gear_ratio=100,rotor_inertia=1e-6': joints\[2\].gear_ratio: "
+                                         r"a gear ratio \(100.0\) acts only through a rotor"):   # the SPEC that set it
+        cli.with_drive_options(robot, ["gear_ratio=100,rotor_inertia=1e-6", "joint=2,rotor_inertia=0"])
+
+
 @pytest.mark.parametrize("spec, message", [
     ("gear=100", "--drive 'gear=100': unknown key 'gear'; the keys are joint, rotor_inertia, gear_ratio"),
     ("gear_ratio", "--drive 'gear_ratio': 'gear_ratio' is not key=value"),

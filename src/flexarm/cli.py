@@ -42,26 +42,33 @@ def add_drive_option(parser: argparse.ArgumentParser) -> None:
 
 
 def with_drive_options(robot: Robot, specs: list[str]) -> Robot:
-    """``robot`` with each ``--drive`` SPEC applied in order (see :data:`DRIVE_HELP`).
+    """``robot`` with each ``--drive`` SPEC applied in order (see :data:`DRIVE_HELP`): a later SPEC's
+    value of a field wins, and each joint is checked once, with every SPEC's fields, so the order of
+    fields that need each other (``gear_ratio`` and ``rotor_inertia``) does not matter.
 
     Raises
     ------
     ValueError
         Naming the SPEC and what is wrong: a pair without '=', an unknown key, a value that is not a
         number, a joint that does not exist; a value a joint refuses is the
-        :class:`~flexarm.robot.RobotDescriptionError` of the joint, at ``joints[I].<field>``.
+        :class:`~flexarm.robot.RobotDescriptionError` of the joint, at ``joints[I].<field>``, named
+        with the SPEC that set that field (or the last SPEC on that joint).
     """
+    values = [{} for _ in robot.joints]      # per joint: field -> (value, the SPEC that set it)
     for spec in specs:
-        joint, values = _drive_spec(spec, robot.n_links)
-        chosen = range(robot.n_links) if joint is None else (joint,)
-        joints = list(robot.joints)
-        for i in chosen:
-            try:
-                joints[i] = replace(joints[i], **values)
-            except RobotDescriptionError as error:
-                raise ValueError(f"--drive {spec!r}: joints[{i + 1}].{error.path}: {error.rule}") from None
-        robot = replace(robot, joints=tuple(joints))
-    return robot
+        joint, fields = _drive_spec(spec, robot.n_links)
+        for i in range(robot.n_links) if joint is None else (joint,):
+            values[i].update({field: (value, spec) for field, value in fields.items()})
+    joints = list(robot.joints)
+    for i, given in enumerate(values):
+        if not given:
+            continue
+        try:
+            joints[i] = replace(joints[i], **{field: value for field, (value, _) in given.items()})
+        except RobotDescriptionError as error:
+            spec = given.get(error.path, list(given.values())[-1])[1]
+            raise ValueError(f"--drive {spec!r}: joints[{i + 1}].{error.path}: {error.rule}") from None
+    return replace(robot, joints=tuple(joints))
 
 
 def _drive_spec(spec: str, n_links: int) -> tuple[int | None, dict[str, float]]:
