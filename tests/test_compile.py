@@ -376,6 +376,10 @@ def test_missing_compiler_is_named_with_the_way_to_choose_another(tmp_path, monk
     assert "'flexarm-no-such-compiler' not found" in text
     assert "CompilerOptions(cc=...)" in text and "CC environment variable" in text
     assert error.value.command == ["flexarm-no-such-compiler"] and spy.calls == 0
+    monkeypatch.setenv("CC", str(tmp_path / "no-cc"))   # a path: 'not found on PATH' was misleading
+    with pytest.raises(CompilerError, match=rf"C compiler '{tmp_path / 'no-cc'}' not found; install one, or "
+                                            r"choose another with CompilerOptions\(cc=...\), gen-arm --cc or the CC"):
+        build_model("tiny", KEY_MATERIAL, spy, tmp_path, CompilerOptions())
 
 
 @pytest.mark.compiles

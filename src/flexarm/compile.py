@@ -314,9 +314,10 @@ def compiler_command(options: CompilerOptions | None = None) -> list[str]:
     words = shlex.split(options.cc)
     found = shutil.which(words[0])
     if found is None:
+        where = "" if "/" in words[0] else " on PATH"     # a path is not looked up on PATH
         raise CompilerError(
-            f"C compiler {words[0]!r} not found on PATH; install one, or choose another with "
-            f"CompilerOptions(cc=...) or the CC environment variable", [words[0]])
+            f"C compiler {words[0]!r} not found{where}; install one, or choose another with "
+            f"CompilerOptions(cc=...), gen-arm --cc or the CC environment variable", [words[0]])
     return [found, *words[1:]]
 
 
