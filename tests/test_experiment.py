@@ -206,6 +206,8 @@ def test_torque_table_without_a_header_keeps_its_first_row(tmp_path):
     ("t,tau1\n0,0.5,0.1\n", r"the header \(line 1\) has 2 fields, expected 3"),
     ("t,tau1,tau2\n", r"no torque rows"),
     ("t,tau1,tau2\n0,0.5,0.1\n0.1,x,0\n", r"data line 3 is not numeric: '0.1,x,0'"),
+    ("# file\nt,tau1,tau2\n0,0.5,0.1\n0.2,0,0\n\n0.1,-0.5,-0.1\n",       # named no file or line before
+     r"t.csv: data line 6: t = 0.1 s does not follow t = 0.2 s \(line 4\); the times must be strictly increasing"),
 ])
 def test_torque_table_first_line_is_a_header_or_data_never_dropped(tmp_path, text, message):
     (tmp_path / "t.csv").write_text(text)

@@ -609,6 +609,10 @@ def read_torque_table(path, n_links, interpolation="linear"):
     if not rows:
         raise ValueError(f"{path}: no torque rows")
     data = np.array(rows)
+    for (number, _), (previous, _), t, before in zip(lines[1:], lines, data[1:, 0], data[:-1, 0]):
+        if not t > before:      # TorqueTable would name the row's index, not the file's line
+            raise ValueError(f"{path}: data line {number}: t = {float(t)!r} s does not follow t = {float(before)!r} s "
+                             f"(line {previous}); the times must be strictly increasing")
     return TorqueTable(data[:, 0], data[:, 1:], interpolation)
 
 
