@@ -336,6 +336,9 @@ def test_export_errors_name_the_argument(exported, tmp_path):
         flexarm.export_fmu(model, tmp_path / "arm.zip")
     with pytest.raises(ValueError, match="export_fmu: rtol must be a finite number > 0"):
         flexarm.export_fmu(model, tmp_path / "arm.fmu", rtol=0.0)
+    with pytest.raises(TypeError, match=r"export_fmu: needs a built flexarm.Model \(flexarm.build\(robot\) or "
+                                        r"flexarm.load\), got Robot"):     # an AttributeError ('ndof') before
+        flexarm.export_fmu(model.robot, tmp_path / "arm.fmu")
 
 
 # --- gen-arm --fmu, and FMPy only in the extras (Must-show 5) ------------------------------------
