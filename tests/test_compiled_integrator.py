@@ -389,6 +389,12 @@ def test_bad_tables_and_batches_are_named(model):
                                          rf"array of shape \({count},\) \(layout model.parameter_names\), "
                                          rf"got shape \(3,\)"):
         simulate_batch(model, [np.zeros(3)], TABLES["smooth bang-bang"], 0.1)
+    for call in (lambda: simulate_batch(model.robot, [model.robot], TABLES["smooth bang-bang"], 0.1),
+                 lambda: flexarm.simulate(model.robot, TABLES["smooth bang-bang"], 0.1, integrator="compiled"),
+                 lambda: flexarm.simulate(model.robot, TABLES["smooth bang-bang"], 0.1)):   # AttributeErrors before
+        with pytest.raises(TypeError, match=r"^simulate(_batch)?\(\) needs a built flexarm.Model \(flexarm.build"
+                                            r"\(robot\) or flexarm.load\(directory\)\), got a Robot"):
+            call()
     for single in (model.robot, model.parameters, 3):   # one run not in a list: a bare TypeError before
         with pytest.raises(TypeError, match=r"robots_or_parameter_arrays: expected a sequence with one Robot or "
                                             r"parameter array per run, got .* \(an? \w+.*\); for one run, pass \[it\]"):

@@ -336,8 +336,8 @@ def test_export_errors_name_the_argument(exported, tmp_path):
         flexarm.export_fmu(model, tmp_path / "arm.zip")
     with pytest.raises(ValueError, match="export_fmu: rtol must be a finite number > 0"):
         flexarm.export_fmu(model, tmp_path / "arm.fmu", rtol=0.0)
-    with pytest.raises(TypeError, match=r"export_fmu: needs a built flexarm.Model \(flexarm.build\(robot\) or "
-                                        r"flexarm.load\), got Robot"):     # an AttributeError ('ndof') before
+    with pytest.raises(TypeError, match=r"export_fmu\(\) needs a built flexarm.Model \(flexarm.build\(robot\) or "
+                                        r"flexarm.load\(directory\)\), got a Robot"):   # an AttributeError before
         flexarm.export_fmu(model.robot, tmp_path / "arm.fmu")
 
 

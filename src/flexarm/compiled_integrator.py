@@ -33,6 +33,7 @@ from .control import Controller, UserLaw, law_failure
 from .integration import (check_options, describe, initial_state, positive_integer, real_array, result,
                           simulation_error)
 from .kinematics import KIND_FLAGS, channels_of_values, output_columns, sample_outputs
+from .model import require_model
 from .parameters import parameter_values
 from .prescribed import SPIN_UP, check_prescription, check_start
 from .results import SolverStats
@@ -94,6 +95,7 @@ def simulate_compiled(model, torque, t_final, *, x0=None, xd0=None, method=None,
         too many steps or a user's control law that failed; it carries the time, the state and the
         partial result.
     """
+    require_model(model, "simulate_compiled()")
     options = check_options("compiled", 2 * model.ndof, t_final, method=method, t_eval=t_eval,
                             output_rate=output_rate, rtol=rtol, atol=atol, max_step=max_step,
                             min_step=min_step, max_steps=max_steps, h=h, step_control=step_control)
@@ -154,6 +156,7 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
     -------
     list of SimulationResult (or SimulationError with ``on_failure="return"``), length N
     """
+    require_model(model, "simulate_batch()")
     items = _runs(robots_or_parameter_arrays)
     parameters = _parameter_rows(model, items)
     n = len(parameters)

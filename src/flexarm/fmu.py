@@ -43,7 +43,7 @@ from string import Template
 
 from . import __version__
 from .compile import CompilerOptions, CSources, build_library
-from .model import Model
+from .model import require_model
 from .parameter_table import parameter_table
 from .results import _FAMILY_UNITS as FAMILY_UNITS   # the unit of a coordinate of each family
 from .robot import FAMILIES
@@ -457,9 +457,7 @@ def export_fmu(model, path, *, build_dir=None, options: CompilerOptions | None =
     Path
         ``path``.
     """
-    if not isinstance(model, Model):     # a Robot or a file name failed later, as an AttributeError
-        raise TypeError(f"export_fmu: needs a built flexarm.Model (flexarm.build(robot) or flexarm.load), "
-                        f"got {type(model).__name__} {str(model)[:60]!r}")
+    require_model(model, "export_fmu()")
     path = Path(path)
     if path.suffix != ".fmu":
         raise ValueError(f"export_fmu: the path must end in .fmu, got {str(path)!r}")

@@ -505,3 +505,13 @@ class Model:
     def __repr__(self) -> str:
         return (f"<flexarm.Model {self.robot.name!r}: {self.n_links} links, ndof {self.ndof} "
                 f"({', '.join(self.coordinates)}), built in {self.info.directory}>")
+
+
+def require_model(value, caller: str, duck: bool = False) -> "Model":
+    """``value``, if it is a built :class:`Model` (with ``duck``: anything with its ``ndof`` and
+    ``accel``, as the scipy integrator needs); else a TypeError naming ``caller`` (a Robot or a path
+    given for the model used to fail later as an AttributeError about a missing attribute)."""
+    if not (hasattr(value, "ndof") and hasattr(value, "accel") if duck else isinstance(value, Model)):
+        raise TypeError(f"{caller} needs a built flexarm.Model (flexarm.build(robot) or flexarm.load(directory)), "
+                        f"got a {type(value).__name__} ({str(value)[:40]!r})")
+    return value

@@ -19,6 +19,7 @@ import numpy as np
 
 from . import compiled_integrator
 from .kinematics import sample_outputs, with_kinematics
+from .model import require_model
 from .control import Controller
 from .prescribed import (ProfileError, check_prescription, check_start, constrained_accel, torque_free,
                          warn_spin_rate)
@@ -124,6 +125,7 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method=None, integrat
         the solver fails (e.g. the step size collapses), max_steps is reached or a control law in C
         fails. It carries the partial result.
     """
+    require_model(model, "simulate()", duck=integrator != "compiled")
     options = check_options(integrator, 2 * model.ndof, t_final, method=method, t_eval=t_eval,
                             output_rate=output_rate, rtol=rtol, atol=atol, max_step=max_step,
                             min_step=min_step, max_steps=max_steps, h=h, step_control=step_control,
