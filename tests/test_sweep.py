@@ -187,6 +187,18 @@ def test_a_mode_count_sweep_starts_each_structure_at_rest():
         sweep(robot, torque, 0.15, grid={"links[1].modes.y": [0, 1]}, x0=[0.1], **settings)
 
 
+def test_the_order_of_variables_that_need_each_other_does_not_matter():
+    """A gear ratio (or a joint spring) swept before the rotor it needs was refused on the base robot's
+    zero rotor, the variables being replaced one at a time in their order."""
+    from flexarm.sweep import _apply
+    robot, start = flexarm.default_arm(1, 0), np.zeros(2)
+    case = {"joints[1].gear_ratio": 20.0, "joints[1].joint_stiffness": 30.0, "joints[1].rotor_inertia": 1e-5}
+    joint = _apply(case, robot, None, start, ["q1"])[0].joints[0]
+    assert (joint.gear_ratio, joint.joint_stiffness, joint.rotor_inertia) == (20.0, 30.0, 1e-5)
+    with pytest.raises(SweepError, match=r"^'joints\[1\].gear_ratio' = 20.0: Joint: gear_ratio: a gear ratio"):
+        _apply({"joints[1].gear_ratio": 20.0}, robot, None, start, ["q1"])
+
+
 BAD = [
     ({"grid": {"links[2].section.mas_per_length": [0.2]}},
      r"'links\[2\].section.mas_per_length': Section has no field 'mas_per_length' \(fields: E, G"),

@@ -390,8 +390,12 @@ def _cases(grid, random, n_samples, seed):
 
 
 def _apply(case, robot, torque, y0, coordinates):
-    """The robot, torque and start of one run: the base ones with the case's values."""
+    """The robot, torque and start of one run: the base ones with the case's values. The robot's
+    fields are replaced one at a time, each replacement checked; one refused only for want of
+    another (a gear ratio before its rotor, a joint spring before its rotor) is retried after the
+    others, so the order of the variables does not matter."""
     y0 = y0.copy()
+    robot_paths = []
     for path, value in case.items():
         steps = parse_path(path)
         if steps[0] == "torque":
@@ -405,7 +409,17 @@ def _apply(case, robot, torque, y0, coordinates):
                                  f"{', '.join(coordinates)}")
             y0[coordinates.index(steps[1]) + (len(coordinates) if steps[0] == "xd0" else 0)] = float(value)
         else:
-            robot = _replaced(robot, _robot_steps(path, steps, robot), value, path)
+            robot_paths.append((path, steps, value))
+    while robot_paths:
+        refused = []
+        for path, steps, value in robot_paths:
+            try:
+                robot = _replaced(robot, _robot_steps(path, steps, robot), value, path)
+            except SweepError as error:
+                refused.append((path, steps, value, error))
+        if len(refused) == len(robot_paths):     # no progress: the first refusal stands
+            raise refused[0][3]
+        robot_paths = [item[:3] for item in refused]
     return robot, torque, y0
 
 
