@@ -178,6 +178,16 @@ def test_load_names_a_truncated_json_file_of_a_build_directory(built_model, tmp_
         flexarm.load(copy)
 
 
+def test_load_says_to_rebuild_a_directory_without_its_module(built_model, tmp_path):
+    copy = tmp_path / "gone"
+    shutil.copytree(built_model(SMALL).info.directory, copy)
+    for module in copy.glob("*.so"):
+        module.unlink()
+    with pytest.raises(FileNotFoundError, match=r"no extension module at .*gone/.*\.so: an incomplete build .*; "
+                                                r"rebuild it with flexarm.build or gen-arm$"):
+        flexarm.load(copy)
+
+
 def test_gen_arm_summary_and_standalone_c(tmp_path, capsys):
     assert gen_arm(["--links", "2", "--modes", "1", "--out", str(tmp_path / "b"), "--emit-c",
                     str(tmp_path / "c"), "--quiet"]) == 0

@@ -55,7 +55,8 @@ def _locate(built_or_path) -> tuple[Path, str]:
     if path.is_dir():
         path = path / _module_file(path / "manifest.json")
     if not path.is_file():
-        raise FileNotFoundError(f"no extension module at {path}")
+        raise FileNotFoundError(f"no extension module at {path}: an incomplete build (its module file was removed "
+                                f"or never written); rebuild it with flexarm.build or gen-arm")
     return path, path.name.split(".", 1)[0]
 
 
