@@ -165,6 +165,29 @@ def test_load_names_a_build_directory_of_another_flexarm_version(built_model, tm
         flexarm.load(copy)
 
 
+@pytest.mark.parametrize("damaged", ["manifest.json", "model.json"])
+def test_load_names_a_truncated_json_file_of_a_build_directory(built_model, tmp_path, damaged):
+    """An empty or cut-off manifest.json or model.json (an interrupted copy) used to raise a bare
+    JSONDecodeError naming no file; now a ValueError names the file and says to rebuild."""
+    copy = tmp_path / "cut"
+    shutil.copytree(built_model(SMALL).info.directory, copy)
+    text = (copy / damaged).read_text()
+    (copy / damaged).write_text(text[:len(text) // 2])
+    with pytest.raises(ValueError, match=rf"cut/{damaged}: not valid JSON \(.*\): a damaged build directory; "
+                                         r"rebuild it with flexarm.build or gen-arm$"):
+        flexarm.load(copy)
+
+
+def test_load_says_to_rebuild_a_directory_without_its_module(built_model, tmp_path):
+    copy = tmp_path / "gone"
+    shutil.copytree(built_model(SMALL).info.directory, copy)
+    for module in copy.glob("*.so"):
+        module.unlink()
+    with pytest.raises(FileNotFoundError, match=r"no extension module at .*gone/.*\.so: an incomplete build .*; "
+                                                r"rebuild it with flexarm.build or gen-arm$"):
+        flexarm.load(copy)
+
+
 def test_gen_arm_summary_and_standalone_c(tmp_path, capsys):
     assert gen_arm(["--links", "2", "--modes", "1", "--out", str(tmp_path / "b"), "--emit-c",
                     str(tmp_path / "c"), "--quiet"]) == 0
@@ -200,6 +223,16 @@ def test_gen_arm_reports_a_bad_robot_file(tmp_path, capsys):
     bad.write_text('name = "x"\ngravity = [0, 0, -9.81]\n[[joints]]\n[[links]]\nlenght = 0.5\n')
     assert gen_arm(["--robot", str(bad), "--out", str(tmp_path)]) == 2
     assert "arm.toml: links[1].lenght: unknown key 'lenght' (did you mean 'length'?)" in capsys.readouterr().err
+
+
+def test_gen_arm_reports_an_unusable_build_directory(tmp_path, capsys):
+    """--out under a regular file (like a read-only one) used to end in an OSError's traceback."""
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert gen_arm(["--links", "1", "--modes", "1", "--out", str(blocker / "build"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gen-arm: error: ") and f"Not a directory: '{blocker / 'build'}'" in err
+    assert "Traceback" not in err
 
 
 @pytest.mark.parametrize("options, named", [

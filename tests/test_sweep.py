@@ -17,6 +17,7 @@ import pytest
 
 import flexarm
 from conftest import BUILD_DIR
+from flexarm import ModeCounts
 from flexarm.experiment import PEAKS
 from flexarm.sweep import BangBang, Normal, PDMove, SweepError, Uniform, local_cluster, sweep
 
@@ -169,6 +170,35 @@ def test_pd_gains_and_initial_states_are_variables(arm, client):
         assert row.settling_time_1 == flexarm.control.settling_time(result.t, result.q[:, 0] - 0.3, 0.01)
 
 
+def test_a_mode_count_sweep_starts_each_structure_at_rest():
+    """A sweep over a mode count used to be refused ('give no initial state ...') although none was
+    given: the rest start had the base structure's size. Each run now equals the compiled run of its
+    own build bit for bit; a given x0 is still refused there."""
+    robot, torque = flexarm.default_arm(1, 0), BangBang((0.1,), ((0.05, 0.1),))
+    settings = dict(build_dir=BUILD_DIR, scheduler="threads", outputs=("final_angle",), **OPTIONS)
+    table = sweep(robot, torque, 0.15, grid={"links[1].modes.y": [0, 1]}, **settings)
+    assert table["error"].isna().all()
+    for count, final in zip(table["links[1].modes.y"], table["final_q1"]):
+        arm = replace(robot, links=(replace(robot.links[0], modes=ModeCounts(y=count)),))
+        alone = flexarm.simulate(flexarm.build(arm, build_dir=BUILD_DIR), flexarm.bang_bang((0.1,), ((0.05, 0.1),)),
+                                 0.15, integrator="compiled", **OPTIONS)
+        assert final == alone.q[-1, 0]
+    with pytest.raises(SweepError, match="a structural variable changed the coordinates; give no initial state"):
+        sweep(robot, torque, 0.15, grid={"links[1].modes.y": [0, 1]}, x0=[0.1], **settings)
+
+
+def test_the_order_of_variables_that_need_each_other_does_not_matter():
+    """A gear ratio (or a joint spring) swept before the rotor it needs was refused on the base robot's
+    zero rotor, the variables being replaced one at a time in their order."""
+    from flexarm.sweep import _apply
+    robot, start = flexarm.default_arm(1, 0), np.zeros(2)
+    case = {"joints[1].gear_ratio": 20.0, "joints[1].joint_stiffness": 30.0, "joints[1].rotor_inertia": 1e-5}
+    joint = _apply(case, robot, None, start, ["q1"])[0].joints[0]
+    assert (joint.gear_ratio, joint.joint_stiffness, joint.rotor_inertia) == (20.0, 30.0, 1e-5)
+    with pytest.raises(SweepError, match=r"^'joints\[1\].gear_ratio' = 20.0: Joint: gear_ratio: a gear ratio"):
+        _apply({"joints[1].gear_ratio": 20.0}, robot, None, start, ["q1"])
+
+
 BAD = [
     ({"grid": {"links[2].section.mas_per_length": [0.2]}},
      r"'links\[2\].section.mas_per_length': Section has no field 'mas_per_length' \(fields: E, G"),
@@ -186,6 +216,12 @@ BAD = [
     ({"random": {"payload.mass": Uniform(0.2, 0.1)}, "n_samples": 4}, r"low must be < high"),
     ({"grid": {"payload.mass": [0.1]}, "outputs": ("peak",)}, r"outputs: unknown \['peak'\]"),
     ({"grid": {"payload.mass": [0.1]}, "outputs": ("residual_vibration",)}, "needs residual_after"),
+    ({"grid": {"payload.mass": [0.1]}, "outputs": ("residual_vibration",), "residual_after": 1.0},
+     r"residual_after: must be a time in \[0, t_final = 0.3\] s, got 1.0"),       # all NaN before
+    ({"grid": {"payload.mass": [0.1]}, "rtoll": 1e-6},          # a TypeError of check_options() before
+     r"unknown option 'rtoll': the integration options are method, t_eval, output_rate, rtol, atol"),
+    ({"grid": {"payload.mass": [0.1]}, "outputs": ("residual_vibration",), "residual_after": -0.1},
+     r"residual_after: must be a time in \[0, t_final = 0.3\] s, got -0.1"),
 ]
 
 

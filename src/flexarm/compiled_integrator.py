@@ -30,11 +30,12 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from .control import Controller, UserLaw, law_failure
-from .integration import (check_options, initial_state, positive_integer, real_array, result,
+from .integration import (check_options, describe, initial_state, positive_integer, real_array, result,
                           simulation_error)
 from .kinematics import KIND_FLAGS, channels_of_values, output_columns, sample_outputs
+from .model import require_model
 from .parameters import parameter_values
-from .prescribed import SPIN_UP, check_prescription
+from .prescribed import SPIN_UP, check_prescription, check_start
 from .results import SolverStats
 from .robot import Robot, RobotDescriptionError, require_robot
 from .sensors import StrainGauges
@@ -94,6 +95,7 @@ def simulate_compiled(model, torque, t_final, *, x0=None, xd0=None, method=None,
         too many steps or a user's control law that failed; it carries the time, the state and the
         partial result.
     """
+    require_model(model, "simulate_compiled()")
     options = check_options("compiled", 2 * model.ndof, t_final, method=method, t_eval=t_eval,
                             output_rate=output_rate, rtol=rtol, atol=atol, max_step=max_step,
                             min_step=min_step, max_steps=max_steps, h=h, step_control=step_control)
@@ -154,7 +156,8 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
     -------
     list of SimulationResult (or SimulationError with ``on_failure="return"``), length N
     """
-    items = list(robots_or_parameter_arrays)
+    require_model(model, "simulate_batch()")
+    items = _runs(robots_or_parameter_arrays)
     parameters = _parameter_rows(model, items)
     n = len(parameters)
     torques = _torques(torques, n, model)
@@ -164,7 +167,10 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
                             min_step=min_step, max_steps=max_steps, h=h, step_control=step_control)
     threads = _thread_count(threads, on_failure)
     prescriptions = _prescriptions(model, prescribed, torques)
+    for k, prescription in enumerate(prescriptions):
+        check_start(model, prescription, y0[k], (x0s is not None, xd0s is not None), (f"x0s[{k}]", f"xd0s[{k}]"))
     outputs = _batch_outputs(model, outputs, items, parameters)
+    _check_lanes(lanes)
     if any(p is not None for p in prescriptions):
         if lanes not in (None, 1):
             raise ValueError(f"simulate_batch: prescribed runs are integrated one at a time: lanes must be "
@@ -391,11 +397,17 @@ that costs O(n^3): in ``benchmarks/lanes_long_arms.py`` 8 runs of the default ar
 modes (32 coordinates) take the same CPU time in 4 lanes as alone, with 10 links (40) 1.29x as long."""
 
 
+def _check_lanes(lanes):
+    """Refuse a lane count other than None, 1, 2 or 4; 4.0 or True would name no C function."""
+    if lanes is not None and (isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer))
+                              or lanes not in (1, 2, 4)):
+        raise ValueError(f"lanes must be None, 1, 2 or 4, got {lanes!r}")
+
+
 def _lane_count(model, lanes):
     """The checked number of lanes of a batch: `lanes`, or None: the CPU's widest, or 1 for a model of
     more than :data:`LANES_MAX_NDOF` coordinates or an extension that predates the ensembles."""
-    if lanes is not None and lanes not in (1, 2, 4):
-        raise ValueError(f"lanes must be None, 1, 2 or 4, got {lanes!r}")
+    _check_lanes(lanes)
     if not hasattr(model.lib, model.c_prefix + "lane_width"):
         if lanes not in (None, 1):
             raise ValueError(f"lanes = {lanes}: this model's extension was built without the ensemble "
@@ -635,6 +647,17 @@ def _robot_parameters(model, robot, where):
     except RobotDescriptionError as error:
         raise RobotDescriptionError(f"{where}: {error}") from error
     return parameter_values(robot, model.structure)
+
+
+def _runs(robots_or_parameter_arrays):
+    """The batch's runs as a list; one Robot, one parameter array or a number is refused by name (a
+    single array would otherwise be taken for runs of one number each)."""
+    value = robots_or_parameter_arrays
+    if isinstance(value, (Robot, str, bytes)) or np.ndim(value) == 1 and not isinstance(value, (list, tuple)) \
+            or not hasattr(value, "__iter__"):
+        raise TypeError(f"robots_or_parameter_arrays: expected a sequence with one Robot or parameter array "
+                        f"per run, got {describe(value)}; for one run, pass [it]")
+    return list(value)
 
 
 def _parameter_rows(model, items):

@@ -43,6 +43,7 @@ from string import Template
 
 from . import __version__
 from .compile import CompilerOptions, CSources, build_library
+from .model import require_model
 from .parameter_table import parameter_table
 from .results import _FAMILY_UNITS as FAMILY_UNITS   # the unit of a coordinate of each family
 from .robot import FAMILIES
@@ -458,6 +459,7 @@ def export_fmu(model, path, *, build_dir=None, options: CompilerOptions | None =
     Path
         ``path``.
     """
+    require_model(model, "export_fmu()")
     path = Path(path)
     if path.suffix != ".fmu":
         raise ValueError(f"export_fmu: the path must end in .fmu, got {str(path)!r}")

@@ -19,8 +19,10 @@ import numpy as np
 
 from . import compiled_integrator
 from .kinematics import sample_outputs, with_kinematics
+from .model import require_model
 from .control import Controller
-from .prescribed import ProfileError, check_prescription, constrained_accel, torque_free, warn_spin_rate
+from .prescribed import (ProfileError, check_prescription, check_start, constrained_accel, torque_free,
+                         warn_spin_rate)
 from .integration import SimulationError  # noqa: F401  (re-exported: flexarm.simulate.SimulationError)
 from .integration import (check_options, initial_state, joint_torque_limits, result, sample_width,
                           simulation_error)
@@ -123,12 +125,14 @@ def simulate(model, torque, t_final, *, x0=None, xd0=None, method=None, integrat
         the solver fails (e.g. the step size collapses), max_steps is reached or a control law in C
         fails. It carries the partial result.
     """
+    require_model(model, "simulate()", duck=integrator != "compiled")
     options = check_options(integrator, 2 * model.ndof, t_final, method=method, t_eval=t_eval,
                             output_rate=output_rate, rtol=rtol, atol=atol, max_step=max_step,
                             min_step=min_step, max_steps=max_steps, h=h, step_control=step_control,
                             jacobian=jacobian)
     y0 = initial_state(model, x0, xd0)
     prescription = check_prescription(model, prescribed, torque, options.integrator)
+    check_start(model, prescription, y0, (x0 is not None, xd0 is not None))
     if options.integrator == "compiled":
         return _warned(model, compiled_integrator.run, model, torque, y0, options, prescription,
                        sample_outputs(outputs))

@@ -320,7 +320,7 @@ def run_outputs(result, outputs, settings, target=None):
     return row
 
 
-def _check_outputs(outputs, residual_after, band, family):
+def _check_outputs(outputs, residual_after, band, family, t_final):
     """The outputs' names and settings, checked."""
     outputs = (outputs,) if isinstance(outputs, str) else tuple(outputs)
     unknown = [name for name in outputs if name not in OUTPUTS]
@@ -330,6 +330,11 @@ def _check_outputs(outputs, residual_after, band, family):
     if "residual_vibration" in outputs and residual_after is None:
         raise SweepError("outputs: residual_vibration needs residual_after, the time [s] from which "
                          "the vibration counts as residual")
+    end = t_final if isinstance(t_final, (int, float)) and t_final > 0 else math.inf   # t_final: checked later
+    if residual_after is not None and not (isinstance(residual_after, (int, float)) and not isinstance(
+            residual_after, bool) and 0.0 <= residual_after <= end):
+        raise SweepError(f"residual_after: must be a time in [0, t_final = {t_final!r}] s, got {residual_after!r} "
+                         "(after t_final there is no sample, and residual_vibration would be NaN)")
     if not (isinstance(band, (int, float)) and band > 0):
         raise SweepError(f"band: the settling band must be a positive angle [rad], got {band!r}")
     return outputs, {"residual_after": residual_after, "band": float(band), "family": family}
@@ -385,8 +390,12 @@ def _cases(grid, random, n_samples, seed):
 
 
 def _apply(case, robot, torque, y0, coordinates):
-    """The robot, torque and start of one run: the base ones with the case's values."""
+    """The robot, torque and start of one run: the base ones with the case's values. The robot's
+    fields are replaced one at a time, each replacement checked; one refused only for want of
+    another (a gear ratio before its rotor, a joint spring before its rotor) is retried after the
+    others, so the order of the variables does not matter."""
     y0 = y0.copy()
+    robot_paths = []
     for path, value in case.items():
         steps = parse_path(path)
         if steps[0] == "torque":
@@ -400,7 +409,17 @@ def _apply(case, robot, torque, y0, coordinates):
                                  f"{', '.join(coordinates)}")
             y0[coordinates.index(steps[1]) + (len(coordinates) if steps[0] == "xd0" else 0)] = float(value)
         else:
-            robot = _replaced(robot, _robot_steps(path, steps, robot), value, path)
+            robot_paths.append((path, steps, value))
+    while robot_paths:
+        refused = []
+        for path, steps, value in robot_paths:
+            try:
+                robot = _replaced(robot, _robot_steps(path, steps, robot), value, path)
+            except SweepError as error:
+                refused.append((path, steps, value, error))
+        if len(refused) == len(robot_paths):     # no progress: the first refusal stands
+            raise refused[0][3]
+        robot_paths = [item[:3] for item in refused]
     return robot, torque, y0
 
 
@@ -424,6 +443,11 @@ def _check_torques(model, torques):
             raise SweepError(f"torque {torque!r}: {error}") from None
 
 
+INTEGRATION_OPTIONS = ("method", "t_eval", "output_rate", "rtol", "atol", "max_step", "min_step", "max_steps", "h",
+                       "step_control")
+"""The keyword arguments of a sweep passed on to every run's compiled integration."""
+
+
 def plan(robot, torque, t_final, *, grid=None, random=None, n_samples=None, seed=0, x0=None, xd0=None,
          outputs=("peak_tip_deflection",), residual_after=None, band=math.radians(0.05), family="y",
          chunk_size=64, build_dir="build", options=None, progress=None, **integration):
@@ -433,10 +457,14 @@ def plan(robot, torque, t_final, *, grid=None, random=None, n_samples=None, seed
     """
     robot = require_robot(robot, "sweep()")
     torque = _check_torque(torque)
-    outputs, settings = _check_outputs(outputs, residual_after, band, family)
+    outputs, settings = _check_outputs(outputs, residual_after, band, family, t_final)
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
         raise SweepError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     cases, paths = _cases(grid, random, n_samples, seed)
+    unknown = sorted(set(integration) - set(INTEGRATION_OPTIONS))
+    if unknown:
+        raise SweepError(f"unknown option {unknown[0]!r}: the integration options are "
+                         f"{', '.join(INTEGRATION_OPTIONS)} (as flexarm.simulate's, compiled integrator)")
     base_model = build(robot, build_dir=build_dir, options=options, progress=progress)
     check_options("compiled", 2 * base_model.ndof, t_final, **integration)
     coordinates = list(base_model.coordinates)
@@ -453,9 +481,12 @@ def plan(robot, torque, t_final, *, grid=None, random=None, n_samples=None, seed
         first = runs[numbers[0]][0]
         model = base_model if _structure_key(first) == _structure_key(robot) else \
             build(first, build_dir=build_dir, options=options, progress=progress)
-        if not all(runs[k][2].size == 2 * model.ndof for k in numbers):
-            raise SweepError("x0, xd0: a structural variable changed the coordinates; give no initial "
-                             "state with a sweep over the mode counts")
+        for k in numbers:
+            if runs[k][2].size != 2 * model.ndof:
+                if x0 is not None or xd0 is not None or any(p.startswith(("x0.", "xd0.")) for p in cases[k]):
+                    raise SweepError("x0, xd0: a structural variable changed the coordinates; give no "
+                                     "initial state with a sweep over the mode counts")
+                runs[k] = (*runs[k][:2], np.zeros(2 * model.ndof))    # rest, in this structure's coordinates
         _check_torques(model, [runs[k][1] for k in numbers])
         for begin in range(0, len(numbers), chunk_size):
             part = numbers[begin:begin + chunk_size]
