@@ -309,7 +309,8 @@ def test_batch_equals_sequential_runs(model, rng):
               for f in (0.8, 1.0, 1.2, 0.9, 1.1)]
     tables = [TABLES["smooth bang-bang"], TABLES["off-grid bang-bang"]] * 2 + [TABLES["smooth bang-bang"]]
     x0s = 0.01 * rng.standard_normal((5, model.ndof))
-    batch = simulate_batch(model, robots, tables, 0.3, x0s=x0s, threads=3)
+    with pytest.warns(RuntimeWarning, match="faster than the first clamped bending frequency"):   # 55 rad/s
+        batch = simulate_batch(model, robots, tables, 0.3, x0s=x0s, threads=3)
     for robot, table, x0, result in zip(robots, tables, x0s, batch):
         assert_same_result(result, simulate_compiled(model.with_parameters(robot), table, 0.3, x0=x0))
     assert not np.allclose(batch[0].x, batch[2].x)            # the parameters did reach the runs

@@ -20,6 +20,7 @@ import pytest
 import flexarm
 from flexarm import constant_torque
 from flexarm.arms import SPIN_UP_BEAM
+from flexarm.compiled_integrator import simulate_batch
 from flexarm.prescribed import first_bending_frequency, spin_up
 from reference.elastica import kane_spin_up, spin_up_tip_deflection
 
@@ -62,6 +63,24 @@ def test_without_stiffening_the_spin_up_diverges_and_the_warning_says_why(built_
         except flexarm.SimulationError as error:
             deflection = np.inf if not len(error.partial.t) else np.abs(error.partial.tip_deflection("y")).max()
     assert deflection > 100 * peak
+
+
+def test_a_batch_warns_of_runs_faster_than_the_first_bending_frequency(built_model, stiffened):
+    """simulate_batch judges each run as simulate does: one warning naming the first run too fast for the
+    paper's model and how many more; none for a slow run or with stiffening."""
+    robot = flexarm.spin_up_beam(stiffening=False)
+    model = built_model(robot)
+    fast, slow = {1: spin_up(6.0, 1.0)}, {1: spin_up(3.0, 1.0)}      # 6 and 3 rad/s at t = 1 s (3.80 between)
+    no_torque = constant_torque([0.0])
+    with pytest.warns(RuntimeWarning, match=r"simulate_batch: run 1 \(and 1 more of the 3 runs\): joint 1 turns at "
+                                            r"up to 6 rad/s, faster than the first clamped bending frequency of "
+                                            r"link 1 \(3.798 rad/s\)"):
+        simulate_batch(model, [robot, robot, model.parameters], no_torque, 1.0, prescribed=[slow, fast, fast],
+                       output_rate=10.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        simulate_batch(model, [robot], no_torque, 1.0, prescribed=slow, output_rate=10.0)
+        simulate_batch(stiffened, [stiffened.robot], no_torque, 1.0, prescribed=fast, output_rate=10.0)
 
 
 @pytest.fixture(scope="module")

@@ -25,17 +25,18 @@ so neither a jump nor a kink is stepped over.
 from __future__ import annotations
 
 import os
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from .control import Controller, UserLaw, law_failure
-from .integration import (check_options, describe, initial_state, positive_integer, real_array, result,
-                          simulation_error)
+from .integration import (SimulationError, check_options, describe, initial_state, positive_integer, real_array,
+                          result, simulation_error)
 from .kinematics import KIND_FLAGS, channels_of_values, output_columns, sample_outputs
 from .model import require_model
 from .parameters import parameter_values
-from .prescribed import SPIN_UP, check_prescription, check_start
+from .prescribed import SPIN_UP, check_prescription, check_start, spin_rate_warning
 from .results import SolverStats
 from .robot import Robot, RobotDescriptionError, require_robot
 from .sensors import StrainGauges
@@ -155,6 +156,12 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
     Returns
     -------
     list of SimulationResult (or SimulationError with ``on_failure="return"``), length N
+
+    Warns
+    -----
+    RuntimeWarning
+        Once, when runs turned a joint faster than the first bending frequency of a link it carries
+        without geometric stiffening (as :func:`flexarm.simulate` warns for one run).
     """
     require_model(model, "simulate_batch()")
     items = _runs(robots_or_parameter_arrays)
@@ -175,10 +182,42 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
         if lanes not in (None, 1):
             raise ValueError(f"simulate_batch: prescribed runs are integrated one at a time: lanes must be "
                              f"None or 1, got {lanes!r}")
-        return _prescribed_batch(model, parameters, torques, y0, options, prescriptions, threads, on_failure,
-                                 outputs)
-    return _batch(model, parameters, torques, y0, options, threads, on_failure, named_runs=n > 1,
-                  lanes=_lane_count(model, lanes), outputs=outputs)
+        outcomes = _prescribed_batch(model, parameters, torques, y0, options, prescriptions, threads, "return",
+                                     outputs)
+    else:
+        outcomes = _batch(model, parameters, torques, y0, options, threads, "return", named_runs=n > 1,
+                          lanes=_lane_count(model, lanes), outputs=outputs)
+    _warn_spin_rates(model, items, outcomes)
+    failed = next((o for o in outcomes if isinstance(o, SimulationError)), None)
+    if failed is not None and on_failure == "raise":
+        raise failed
+    return outcomes
+
+
+def _warn_spin_rates(model, items, outcomes):
+    """One RuntimeWarning for the runs whose joints turned faster than a carried link's first bending
+    frequency without geometric stiffening (:func:`flexarm.prescribed.spin_rate_warning`), judged as
+    ``simulate`` judges one run: a result's joint rates, a failed run's prescribed joints' only. A run
+    given as a parameter array other than the model's own is not judged (its robot, hence its
+    frequencies, is unknown)."""
+    own = model.parameters
+    flagged = []
+    for k, (item, outcome) in enumerate(zip(items, outcomes)):
+        robot = item if isinstance(item, Robot) else model.robot if np.array_equal(item, own) else None
+        failed = isinstance(outcome, SimulationError)
+        run = outcome.partial if failed else outcome
+        if robot is None or robot.geometric_stiffening or not len(run.t):
+            continue
+        rates = np.max(np.abs(run.qd), axis=0)
+        if failed:
+            rates = np.where(np.isin(np.arange(1, len(rates) + 1), run.prescribed_joints), rates, 0.0)
+        message = spin_rate_warning(model, rates, robot)
+        if message:
+            flagged.append((k, message))
+    if flagged:
+        k, message = flagged[0]
+        more = f" (and {len(flagged) - 1} more of the {len(items)} runs)" if len(flagged) > 1 else ""
+        warnings.warn(f"simulate_batch: run {k}{more}: {message}", RuntimeWarning, stacklevel=3)
 
 
 def run(model, torque, y0, options, prescription=None, outputs=None):
@@ -653,8 +692,8 @@ def _runs(robots_or_parameter_arrays):
     """The batch's runs as a list; one Robot, one parameter array or a number is refused by name (a
     single array would otherwise be taken for runs of one number each)."""
     value = robots_or_parameter_arrays
-    if isinstance(value, (Robot, str, bytes)) or np.ndim(value) == 1 and not isinstance(value, (list, tuple)) \
-            or not hasattr(value, "__iter__"):
+    if isinstance(value, (Robot, str, bytes)) or not hasattr(value, "__iter__") \
+            or not isinstance(value, (list, tuple)) and np.ndim(value) == 1:   # (a list may mix Robots and arrays)
         raise TypeError(f"robots_or_parameter_arrays: expected a sequence with one Robot or parameter array "
                         f"per run, got {describe(value)}; for one run, pass [it]")
     return list(value)

@@ -326,7 +326,7 @@ def first_bending_frequency(robot, link):
     return min(omegas) if omegas else None
 
 
-def spin_rate_warning(model, joint_rates):
+def spin_rate_warning(model, joint_rates, robot=None):
     """The warning text when a joint turns faster than the first clamped bending frequency of a link it
     carries and the model has no geometric stiffening (its linear deformation field softens with the
     square of the rate and has no centrifugal stiffening, so such a run diverges); else None.
@@ -336,8 +336,10 @@ def spin_rate_warning(model, joint_rates):
     model : Model
     joint_rates : array-like, shape (n_links,)
         The largest |qd| of each joint over the run [rad/s].
+    robot : Robot, optional
+        The run's robot (a run of a batch); the model's by default.
     """
-    robot = getattr(model, "robot", None)
+    robot = robot if robot is not None else getattr(model, "robot", None)
     if robot is None or getattr(robot, "geometric_stiffening", False):
         return None
     omegas = [first_bending_frequency(robot, link) for link in range(model.n_links)]
