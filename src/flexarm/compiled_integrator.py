@@ -34,9 +34,9 @@ from .control import Controller, UserLaw, law_failure
 from .integration import (SimulationError, check_options, describe, initial_state, positive_integer, real_array,
                           result, simulation_error)
 from .kinematics import KIND_FLAGS, channels_of_values, output_columns, sample_outputs
-from .model import require_model
+from .model import check_lanes, require_model
 from .parameters import parameter_values
-from .prescribed import SPIN_UP, check_prescription, check_start, spin_rate_warning
+from .prescribed import SPIN_UP, check_prescription, check_start, sampled_spin_rate_warning
 from .results import SolverStats
 from .robot import Robot, RobotDescriptionError, require_robot
 from .sensors import StrainGauges
@@ -177,7 +177,7 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
     for k, prescription in enumerate(prescriptions):
         check_start(model, prescription, y0[k], (x0s is not None, xd0s is not None), (f"x0s[{k}]", f"xd0s[{k}]"))
     outputs = _batch_outputs(model, outputs, items, parameters)
-    _check_lanes(lanes)
+    check_lanes(lanes, none_allowed=True)
     if any(p is not None for p in prescriptions):
         if lanes not in (None, 1):
             raise ValueError(f"simulate_batch: prescribed runs are integrated one at a time: lanes must be "
@@ -187,14 +187,14 @@ def simulate_batch(model, robots_or_parameter_arrays, torques, t_final, *, x0s=N
     else:
         outcomes = _batch(model, parameters, torques, y0, options, threads, "return", named_runs=n > 1,
                           lanes=_lane_count(model, lanes), outputs=outputs)
-    _warn_spin_rates(model, items, outcomes)
+    _warn_spin_rates(model, items, parameters, outcomes)
     failed = next((o for o in outcomes if isinstance(o, SimulationError)), None)
     if failed is not None and on_failure == "raise":
         raise failed
     return outcomes
 
 
-def _warn_spin_rates(model, items, outcomes):
+def _warn_spin_rates(model, items, parameters, outcomes):
     """One RuntimeWarning for the runs whose joints turned faster than a carried link's first bending
     frequency without geometric stiffening (:func:`flexarm.prescribed.spin_rate_warning`), judged as
     ``simulate`` judges one run: a result's joint rates, a failed run's prescribed joints' only. A run
@@ -202,16 +202,13 @@ def _warn_spin_rates(model, items, outcomes):
     frequencies, is unknown)."""
     own = model.parameters
     flagged = []
-    for k, (item, outcome) in enumerate(zip(items, outcomes)):
-        robot = item if isinstance(item, Robot) else model.robot if np.array_equal(item, own) else None
+    for k, (item, row, outcome) in enumerate(zip(items, parameters, outcomes)):
+        robot = item if isinstance(item, Robot) else model.robot if (row == own).all() else None
+        if robot is None:
+            continue
         failed = isinstance(outcome, SimulationError)
         run = outcome.partial if failed else outcome
-        if robot is None or robot.geometric_stiffening or not len(run.t):
-            continue
-        rates = np.max(np.abs(run.qd), axis=0)
-        if failed:
-            rates = np.where(np.isin(np.arange(1, len(rates) + 1), run.prescribed_joints), rates, 0.0)
-        message = spin_rate_warning(model, rates, robot)
+        message = sampled_spin_rate_warning(model, run.qd, run.prescribed_joints if failed else None, robot)
         if message:
             flagged.append((k, message))
     if flagged:
@@ -436,17 +433,10 @@ that costs O(n^3): in ``benchmarks/lanes_long_arms.py`` 8 runs of the default ar
 modes (32 coordinates) take the same CPU time in 4 lanes as alone, with 10 links (40) 1.29x as long."""
 
 
-def _check_lanes(lanes):
-    """Refuse a lane count other than None, 1, 2 or 4; 4.0 or True would name no C function."""
-    if lanes is not None and (isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer))
-                              or lanes not in (1, 2, 4)):
-        raise ValueError(f"lanes must be None, 1, 2 or 4, got {lanes!r}")
-
-
 def _lane_count(model, lanes):
-    """The checked number of lanes of a batch: `lanes`, or None: the CPU's widest, or 1 for a model of
-    more than :data:`LANES_MAX_NDOF` coordinates or an extension that predates the ensembles."""
-    _check_lanes(lanes)
+    """The number of lanes of a batch (`lanes` checked by :func:`flexarm.model.check_lanes`): `lanes`,
+    or None: the CPU's widest, or 1 for a model of more than :data:`LANES_MAX_NDOF` coordinates or an
+    extension that predates the ensembles."""
     if not hasattr(model.lib, model.c_prefix + "lane_width"):
         if lanes not in (None, 1):
             raise ValueError(f"lanes = {lanes}: this model's extension was built without the ensemble "

@@ -39,6 +39,15 @@ step of 1e-4 m err by 3e-3 relative where 2e-7 m errs by 3e-9. Smaller steps los
 the accelerations of a stiff arm are large beside their differences."""
 
 
+def check_lanes(lanes, none_allowed: bool = False) -> None:
+    """Refuse a lane count other than 1, 2 or 4 (or None, with `none_allowed`): 4.0 or True would name
+    no C function."""
+    if none_allowed and lanes is None:
+        return
+    if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes not in (1, 2, 4):
+        raise ValueError(f"lanes must be {'None, ' if none_allowed else ''}1, 2 or 4, got {lanes!r}")
+
+
 class ModelEvaluationError(ValueError):
     """The compiled model could not evaluate a state (e.g. I(x) not positive definite)."""
 
@@ -230,8 +239,7 @@ class Model:
         same values; 1: state by state.
 
         Raises ModelEvaluationError naming the first state that fails; no partial output."""
-        if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes not in (1, 2, 4):
-            raise ValueError(f"lanes must be 1, 2 or 4, got {lanes!r}")
+        check_lanes(lanes)
         x, xd = _as_rows(x, self.ndof, "x"), _as_rows(xd, self.ndof, "xd")
         tau = _as_rows(tau, self.n_links, "tau")
         if not len(x) == len(xd) == len(tau):

@@ -354,15 +354,21 @@ def spin_rate_warning(model, joint_rates, robot=None):
     return None
 
 
-def warn_spin_rate(model, qd, joints=None):
-    """Warn (RuntimeWarning) when the sampled joint rates `qd` (N, n_links) of `joints` (1-based; None:
-    every joint) exceed a link's first bending frequency without stiffening (:func:`spin_rate_warning`)."""
+def sampled_spin_rate_warning(model, qd, joints=None, robot=None):
+    """:func:`spin_rate_warning` of the sampled joint rates `qd` (N, n_links) of `joints` (1-based;
+    None: every joint) of a run of `robot` (default: the model's); None for no samples."""
     if len(qd) == 0:
-        return
+        return None
     rates = np.max(np.abs(qd), axis=0)
     if joints is not None:
         rates = np.where(np.isin(np.arange(1, len(rates) + 1), joints), rates, 0.0)
-    message = spin_rate_warning(model, rates)
+    return spin_rate_warning(model, rates, robot)
+
+
+def warn_spin_rate(model, qd, joints=None):
+    """Warn (RuntimeWarning) when the sampled joint rates `qd` (N, n_links) of `joints` (1-based; None:
+    every joint) exceed a link's first bending frequency without stiffening (:func:`spin_rate_warning`)."""
+    message = sampled_spin_rate_warning(model, qd, joints)
     if message:
         warnings.warn(message, RuntimeWarning, stacklevel=4)
 
